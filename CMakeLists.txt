@@ -1,0 +1,46 @@
+cmake_minimum_required(VERSION 3.22)
+project(tomosinter VERSION 0.1.0 LANGUAGES CXX C)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(TOMOSINTER_WERROR "Treat compiler warnings as errors" OFF)
+option(TOMOSINTER_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(TOMOSINTER_BUILD_TESTS "Build the unit tests" ON)
+option(TOMOSINTER_BUILD_BENCH "Build the benchmarks" ON)
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
+  set(CMAKE_C_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
+endif()
+
+list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
+include(Dependencies)
+include(Helpers)
+
+if(TOMOSINTER_BUILD_TESTS)
+  enable_testing()
+endif()
+
+# Layers: core <- {io, phantom, segmentation, tracking, dem, calibration} <- pipeline.
+add_subdirectory(core)
+add_subdirectory(io)
+add_subdirectory(phantom)
+add_subdirectory(segmentation)
+add_subdirectory(tracking)
+add_subdirectory(dem)
+add_subdirectory(calibration)
+add_subdirectory(pipeline)
+if(TOMOSINTER_BUILD_TESTS)
+  add_subdirectory(tests)
+endif()
+if(TOMOSINTER_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,29 @@
+// ContactSet: pairwise contacts of one scan or frame, struct of arrays, SI units.
+// Kinematics (PHYSICS.md): overlap h = R_i + R_j - |x_j - x_i| (> 0 in contact); the neck radius a is
+// the radius of the solid disc between the two particles.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "core/types.h"
+
+namespace tomosinter {
+
+class ContactSet {
+ public:
+  std::int64_t size() const { return static_cast<std::int64_t>(i.size()); }
+  bool empty() const { return i.empty(); }
+  void clear();
+  void reserve(std::int64_t n);
+  // Appends a contact between particle ids pi < pj (swapped if needed); returns its index.
+  std::int64_t Add(ParticleId pi, ParticleId pj, double overlap_m, double neck_radius_m,
+                   std::uint32_t contact_flags = kContactNone);
+
+  std::vector<ParticleId> i, j;       // particle ids (not indices), i < j
+  std::vector<double> overlap_m;      // h, > 0 when overlapping, < 0 a gap
+  std::vector<double> neck_radius_m;  // a, 0 if no neck measured
+  std::vector<std::uint32_t> flags;   // ContactFlag bits
+};
+
+}  // namespace tomosinter
