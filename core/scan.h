@@ -1,11 +1,13 @@
 // Scan metadata and a series of scans, as segmentation produces them and tracking consumes them.
 #pragma once
 
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "core/contacts.h"
+#include "core/markers.h"
 #include "core/particles.h"
 #include "core/volume.h"
 
@@ -26,6 +28,7 @@ struct Scan {
   ScanInfo info;
   ParticleSet particles;
   ContactSet contacts;
+  MarkerSet markers;  // marker holes (truth for phantoms; detected markers from tracking)
   // Per-scan measurements (NaN = not measured).
   double density_voxels = std::numeric_limits<double>::quiet_NaN();    // grey-level unmixing
   double density_particles = std::numeric_limits<double>::quiet_NaN(); // from the sphere set
