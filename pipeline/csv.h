@@ -1,0 +1,44 @@
+// CSV tables of the CLI contract (DESIGN.md "Contracts"): a header row, SI units (metres, seconds),
+// column names documented in docs/cli.md. Writers go to a temporary file renamed into place, so an
+// interrupted run never leaves a half-written table over a good one.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/contacts.h"
+#include "core/curve.h"
+#include "core/heating.h"
+#include "core/particles.h"
+
+namespace tomosinter::pipeline {
+
+// A parsed CSV: header names and rows of numbers. Throws FileError naming the file, line and column
+// for a missing file, an empty file, a row with the wrong number of fields or a non-numeric field.
+struct CsvTable {
+  std::string path;
+  std::vector<std::string> header;
+  std::vector<std::vector<double>> rows;
+  // Index of a column, or throws FileError listing the required and the found columns.
+  std::size_t Column(const std::string& name) const;
+  bool HasColumn(const std::string& name) const;
+};
+CsvTable ReadCsv(const std::string& path);
+
+// Particles from `id,x,y,z,r` (metres; extra columns ignored). Validated (positive radii, unique ids).
+ParticleSet ReadParticlesCsv(const std::string& path);
+// Contacts from `i,j[,overlap][,neck_radius]` (metres).
+ContactSet ReadContactsCsv(const std::string& path);
+// Heating schedule from `time,temperature` (s, K).
+HeatingSchedule ReadScheduleCsv(const std::string& path);
+
+// Writes `text` to `path` atomically (temporary file in the same folder, then rename). Creates the
+// parent folder. Throws FileError on failure, leaving any existing file untouched.
+void WriteFileAtomic(const std::string& path, const std::string& text);
+
+// Formatting helpers (full double precision, "%.9g" style).
+std::string ParticlesCsv(const ParticleSet& p, double voxel_size_m = 0.0);  // + *_vox if voxel size
+std::string ContactsCsv(const ContactSet& c);
+std::string CurveCsv(const Curve& c);
+
+}  // namespace tomosinter::pipeline

@@ -1,0 +1,3 @@
+tomosinter_add_test(NAME pipeline_base_test
+  SRCS option_reader_test.cc csv_test.cc
+  LINK tomosinter::pipeline_base)
