@@ -1,0 +1,65 @@
+// Two integrators behind one interface (PHYSICS.md "Time integration").
+//
+// ImplicitIntegrator: quasi-static backward Euler in the viscous network, integrated in reduced time
+//   theta (velocities per unit theta): (R + K) u = b + R u_old, R = eps * (tr diag K / tr M) M a
+//   pseudo-inertia that fixes free particles and zero-cost modes in the inertial limit, solved by
+//   matrix-free CG with a block-Jacobi 6x6 preconditioner warm-started from u_old. The step is the
+//   largest that keeps the relative change of every neck (|da|/a, slip/a) under implicit_tolerance.
+// ExplicitIntegrator: velocity Verlet in leapfrog form (the viscous force uses the half-step velocity,
+//   seed 003 / MUSEN practice) with uniform mass scaling; the step is chosen for accuracy and the mass
+//   scaling so that dt * lambda_max(M_s^-1 K) <= 2 * safety (Gershgorin bound over 6x6 rows). A fixed
+//   step or mass scaling above the bound is refused (NumericalError naming the limit) or adapted.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/material.h"
+#include "dem/network.h"
+#include "dem/options.h"
+#include "dem/reduced_time.h"
+#include "dem/state.h"
+
+namespace tomosinter::dem {
+
+struct StepStats {
+  int cg_iterations = 0;
+  double cg_residual = 0.0;
+  double inertia_ratio = 0.0;   // explicit: inertial power / viscous dissipation
+  double stability_number = 0.0;  // explicit: dt * lambda_bound (stable < 2)
+  std::int64_t formed = 0, broken = 0;
+};
+
+class Integrator {
+ public:
+  virtual ~Integrator() = default;
+  // Advances one step, not beyond physical time `t_target_s`; lands exactly on it when reached.
+  virtual StepStats Step(DemState* s, double t_target_s) = 0;
+  virtual std::string name() const = 0;
+  // Converts the state's velocities to physical m/s (for frames and diagnostics).
+  virtual double VelocityToPhysical(const DemState& s) const = 0;
+};
+
+struct IntegratorContext {
+  const std::vector<Material>* materials = nullptr;
+  const SimulationOptions* options = nullptr;
+  const ReducedTimeMap* time_map = nullptr;
+  std::int32_t reference_material = 0;
+  Network* network = nullptr;
+};
+
+std::unique_ptr<Integrator> MakeIntegrator(const IntegratorContext& context);
+
+// Masses and moments of inertia (solid spheres, 2/5 m r^2) from radii and material densities.
+void ParticleMasses(const DemState& s, const std::vector<Material>& materials, std::vector<double>* mass,
+                    std::vector<double>* inertia);
+
+// Preconditioned CG for (R + K) u = rhs with block-Jacobi preconditioner; `fixed` particles held at 0.
+// Returns iterations; throws NumericalError when not converged within max_iterations.
+int SolveBlockJacobiCG(const Network& network, const std::vector<double>& reg_mass,
+                       const std::vector<double>& reg_inertia, const std::vector<char>& fixed,
+                       const Eigen::VectorXd& rhs, double tolerance, int max_iterations,
+                       Eigen::VectorXd* u, double* residual);
+
+}  // namespace tomosinter::dem

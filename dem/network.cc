@@ -1,0 +1,415 @@
+#include "dem/network.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "core/error.h"
+#include "core/units.h"
+
+namespace tomosinter::dem {
+
+namespace {
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+Mat3 Skew(const Vec3& c) {  // Skew(c) v = c x v
+  Mat3 m;
+  m << 0.0, -c.z(), c.y(), c.z(), 0.0, -c.x(), -c.y(), c.x(), 0.0;
+  return m;
+}
+Mat3 DampingMatrix(const ContactTerm& t) {  // D = c_n n n^T + c_t (I - n n^T)
+  return t.c_t * Mat3::Identity() + (t.c_n - t.c_t) * t.n * t.n.transpose();
+}
+bool ContactLess(const DemContact& a, const DemContact& b) {
+  return a.i != b.i ? a.i < b.i : a.j < b.j;
+}
+}  // namespace
+
+double DeterministicDot(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
+  constexpr int kBlocks = 64;
+  const Eigen::Index n = a.size();
+  double partial[kBlocks];
+#pragma omp parallel for schedule(static) if (n > 8 * kParallelMin)
+  for (int blk = 0; blk < kBlocks; ++blk) {
+    const Eigen::Index lo = n * blk / kBlocks, hi = n * (blk + 1) / kBlocks;
+    double s = 0.0;
+    for (Eigen::Index k = lo; k < hi; ++k) s += a[k] * b[k];
+    partial[blk] = s;
+  }
+  double s = 0.0;
+  for (double p : partial) s += p;
+  return s;
+}
+
+Network::Network(const std::vector<Material>& materials, const SimulationOptions& options)
+    : materials_(materials),
+      options_(options),
+      law_mm_(ContactLaw::Make(options.law_metal_metal)),
+      law_mi_(ContactLaw::Make(options.law_metal_inclusion)),
+      law_ii_(ContactLaw::Make(options.law_inclusion_inclusion)),
+      law_wall_(ContactLaw::Make(options.law_wall)) {}
+
+bool Network::Sinters(const DemState& s, std::int64_t p) const {
+  return materials_[s.material[p]].sintering && !(s.flags[p] & kParticleInclusion);
+}
+
+const ContactLaw& Network::LawFor(const DemState& s, std::int64_t i, std::int64_t j) const {
+  if (j < 0) return law_wall_;
+  const bool si = Sinters(s, i), sj = Sinters(s, j);
+  if (si && sj) return law_mm_;
+  if (si || sj) return law_mi_;
+  return law_ii_;
+}
+
+double Network::EquivalentRadius(const DemState& s, const DemContact& c) const {
+  const double rj = c.j >= 0 ? s.radius_m[c.j] : kInf;
+  return LawFor(s, c.i, c.j).EquivalentRadius(s.radius_m[c.i], rj, Sinters(s, c.i),
+                                               c.j >= 0 && Sinters(s, c.j));
+}
+
+ContactGeometry Network::Geometry(const DemState& s, const DemContact& c) const {
+  const Vec3& x = s.position_m[c.i];
+  if (c.j >= 0) return SphereSphereGeometry(x, s.radius_m[c.i], s.position_m[c.j], s.radius_m[c.j]);
+  // Rigid cylinder along z (capillary): nearest wall point and inward normal.
+  const Vec3 axis(options_.cylinder_centre_x_m, options_.cylinder_centre_y_m, x.z());
+  Vec3 rho = x - axis;
+  const double d = rho.norm();
+  rho = d > 0.0 ? Vec3(rho / d) : Vec3::UnitX();
+  return SphereWallGeometry(x, s.radius_m[c.i], axis + options_.cylinder_radius_m * rho, -rho);
+}
+
+void Network::SeedContacts(DemState* s) {
+  num_particles_ = s->size();
+  mean_radius_m_ = 0.0;
+  for (double r : s->radius_m) mean_radius_m_ += r;
+  if (num_particles_ > 0) mean_radius_m_ /= static_cast<double>(num_particles_);
+  std::vector<DemContact> seeded;
+  for (DemContact c : s->contacts) {
+    const ContactGeometry g = Geometry(*s, c);
+    const double rmin = c.j >= 0 ? std::min(s->radius_m[c.i], s->radius_m[c.j]) : s->radius_m[c.i];
+    if (g.overlap_m > options_.max_initial_overlap_frac * rmin)
+      throw InputError("initial contact of particles " + std::to_string(s->id[c.i]) + " and " +
+                       (c.j >= 0 ? std::to_string(s->id[c.j]) : std::string("wall")) + ": overlap h = " +
+                       internal::ToString(g.overlap_m) + " m. Violated constraint: h <= " +
+                       internal::ToString(options_.max_initial_overlap_frac) + " * min(R_i, R_j) = " +
+                       internal::ToString(options_.max_initial_overlap_frac * rmin) + " m");
+    c.h0_m = g.overlap_m;
+    if (c.a0_m <= 0.0) {
+      if (g.overlap_m <= 0.0) continue;  // a measured gap without a neck is not a contact
+      c.a0_m = std::sqrt(2.0 * EquivalentRadius(*s, c) * g.overlap_m);  // a^2 = 2 R h from h0
+    } else {
+      c.flags |= kContactNeck;
+    }
+    seeded.push_back(c);
+  }
+  std::sort(seeded.begin(), seeded.end(), ContactLess);
+  seeded.erase(std::unique(seeded.begin(), seeded.end(),
+                           [](const DemContact& a, const DemContact& b) { return a.i == b.i && a.j == b.j; }),
+               seeded.end());
+  s->contacts = std::move(seeded);
+  neighbours_.Invalidate();
+  UpdateContacts(s);
+  for (const DemContact& c : s->contacts) {
+    const double rmin = c.j >= 0 ? std::min(s->radius_m[c.i], s->radius_m[c.j]) : s->radius_m[c.i];
+    if (c.overlap_m > options_.max_initial_overlap_frac * rmin)
+      throw InputError("initial overlap of particles " + std::to_string(s->id[c.i]) + " and " +
+                       (c.j >= 0 ? std::to_string(s->id[c.j]) : std::string("wall")) + ": h = " +
+                       internal::ToString(c.overlap_m) + " m. Violated constraint: h <= " +
+                       internal::ToString(options_.max_initial_overlap_frac) + " * min(R_i, R_j)");
+  }
+}
+
+void Network::UpdateContacts(DemState* s, std::int64_t* formed, std::int64_t* broken) {
+  num_particles_ = s->size();
+  std::int64_t n_broken = 0, n_formed = 0;
+  // Existing contacts: new overlap, neck, break on separation.
+  std::vector<char> keep(s->contacts.size(), 1);
+#pragma omp parallel for schedule(static) reduction(+ : n_broken) if (static_cast<std::int64_t>(s->contacts.size()) > kParallelMin)
+  for (std::int64_t k = 0; k < static_cast<std::int64_t>(s->contacts.size()); ++k) {
+    DemContact& c = s->contacts[k];
+    const ContactGeometry g = Geometry(*s, c);
+    c.overlap_m = g.overlap_m;
+    const double rcap = c.j >= 0 ? std::min(s->radius_m[c.i], s->radius_m[c.j]) : s->radius_m[c.i];
+    double a2 = 0.0;
+    c.neck_radius_m = CobleNeckRadius(c.a0_m, c.h0_m, c.overlap_m, EquivalentRadius(*s, c), rcap, &a2);
+    // Separated: no overlap and (for necked contacts) the Coble neck has vanished.
+    if (g.overlap_m < 0.0 && (a2 <= 0.0 || c.j < 0 || !LawFor(*s, c.i, c.j).viscous())) {
+      keep[k] = 0;
+      ++n_broken;
+    }
+  }
+  if (n_broken > 0) {
+    std::vector<DemContact> kept;
+    kept.reserve(s->contacts.size());
+    for (std::size_t k = 0; k < s->contacts.size(); ++k)
+      if (keep[k]) kept.push_back(s->contacts[k]);
+    s->contacts = std::move(kept);
+  }
+  // New contacts where spheres touch.
+  if (neighbours_.NeedsRebuild(s->position_m, s->radius_m))
+    neighbours_.Build(s->position_m, s->radius_m, options_.neighbour_skin_frac * mean_radius_m_);
+  std::vector<std::int64_t> first(s->size() + 1, 0);
+  for (const DemContact& c : s->contacts) ++first[c.i + 1];
+  for (std::int64_t p = 0; p < s->size(); ++p) first[p + 1] += first[p];
+  std::vector<DemContact> added;
+  for (std::int64_t i = 0; i < s->size(); ++i) {
+    for (const std::int64_t* it = neighbours_.begin(i); it != neighbours_.end(i); ++it) {
+      const std::int64_t j = *it;
+      const Vec3 d = s->position_m[j] - s->position_m[i];
+      const double reach = s->radius_m[i] + s->radius_m[j];
+      if (d.squaredNorm() >= reach * reach) continue;
+      bool exists = false;
+      for (std::int64_t k = first[i]; k < first[i + 1] && !exists; ++k) exists = s->contacts[k].j == j;
+      if (exists) continue;
+      DemContact c;
+      c.i = i;
+      c.j = j;
+      added.push_back(c);
+    }
+    if (options_.boundary == "cylinder") {
+      DemContact c;
+      c.i = i;
+      c.j = kWallIndex;
+      const bool exists = first[i + 1] > first[i] && s->contacts[first[i]].j == kWallIndex;
+      if (!exists && Geometry(*s, c).overlap_m > 0.0) added.push_back(c);
+    }
+  }
+  for (DemContact& c : added) {
+    const ContactGeometry g = Geometry(*s, c);
+    c.h0_m = c.overlap_m = g.overlap_m;
+    const double R = EquivalentRadius(*s, c);
+    c.a0_m = std::sqrt(2.0 * R * std::max(g.overlap_m, 0.0));  // a^2 = 2 R h from h0 (PHYSICS.md)
+    const double rcap = c.j >= 0 ? std::min(s->radius_m[c.i], s->radius_m[c.j]) : s->radius_m[c.i];
+    c.neck_radius_m = CobleNeckRadius(c.a0_m, c.h0_m, c.overlap_m, R, rcap);
+    c.lens_volume_m3 = c.j >= 0 ? LensVolume(s->radius_m[c.i], s->radius_m[c.j], g.distance_m) : 0.0;
+  }
+  n_formed = static_cast<std::int64_t>(added.size());
+  if (!added.empty()) {
+    s->contacts.insert(s->contacts.end(), added.begin(), added.end());
+    std::sort(s->contacts.begin(), s->contacts.end(), ContactLess);  // canonical order (resume)
+  }
+  if (formed) *formed = n_formed;
+  if (broken) *broken = n_broken;
+}
+
+void Network::Evaluate(DemState* s, const std::vector<double>& delta_b_of_material, double elastic_dt,
+                       const std::vector<double>& masses) {
+  const std::int64_t nc = static_cast<std::int64_t>(s->contacts.size());
+  terms_.resize(nc);
+  static const Material kWall = [] {
+    Material m;
+    m.sintering = false;
+    return m;
+  }();
+  Material wall = kWall;
+  wall.youngs_modulus = options_.wall_youngs_modulus;
+  wall.poisson_ratio = options_.wall_poisson_ratio;
+#pragma omp parallel for schedule(static) if (nc > kParallelMin)
+  for (std::int64_t k = 0; k < nc; ++k) {
+    DemContact& c = s->contacts[k];
+    ContactInput in;
+    in.geometry = Geometry(*s, c);
+    in.radius_i_m = s->radius_m[c.i];
+    in.radius_j_m = c.j >= 0 ? s->radius_m[c.j] : kInf;
+    in.material_i = &materials_[s->material[c.i]];
+    in.material_j = c.j >= 0 ? &materials_[s->material[c.j]] : &wall;
+    const bool si = Sinters(*s, c.i), sj = c.j >= 0 && Sinters(*s, c.j);
+    // Delta_b of the contact: mean over its sintering partners (docs/dem.md).
+    double db = 0.0;
+    int ns = 0;
+    if (si) { db += delta_b_of_material[s->material[c.i]]; ++ns; }
+    if (sj) { db += delta_b_of_material[s->material[c.j]]; ++ns; }
+    in.delta_b = ns > 0 ? db / ns : 0.0;
+    const ContactLaw& law = LawFor(*s, c.i, c.j);
+    in.equivalent_radius_m = EquivalentRadius(*s, c);
+    in.neck_radius_m = c.neck_radius_m;
+    ContactResponse r;
+    law.Evaluate(in, &r);
+    if (r.equilibrium) c.flags |= kContactEquilibrium; else c.flags &= ~kContactEquilibrium;
+    ContactTerm& t = terms_[k];
+    t.i = c.i;
+    t.j = c.j;
+    t.n = in.geometry.normal;
+    t.c_i = in.geometry.arm_i_m;
+    t.c_j = in.geometry.arm_j_m;
+    t.f0 = r.static_normal_N;
+    t.k_n = r.k_n;
+    t.c_t = r.c_t;
+    t.c_n = r.c_n + r.k_n * elastic_dt;
+    if (!masses.empty() && r.k_n > 0.0 && options_.hertz_damping_ratio > 0.0) {
+      const double m_eff = c.j >= 0 ? masses[c.i] * masses[c.j] / (masses[c.i] + masses[c.j]) : masses[c.i];
+      t.c_n += 2.0 * options_.hertz_damping_ratio * std::sqrt(m_eff * r.k_n);
+    }
+  }
+  RebuildAdjacency();
+}
+
+void Network::RebuildAdjacency() {
+  const std::int64_t n = num_particles_;
+  adj_offset_.assign(n + 1, 0);
+  for (const ContactTerm& t : terms_) {
+    ++adj_offset_[t.i + 1];
+    if (t.j >= 0) ++adj_offset_[t.j + 1];
+  }
+  for (std::int64_t p = 0; p < n; ++p) adj_offset_[p + 1] += adj_offset_[p];
+  adj_contact_.resize(adj_offset_[n]);
+  std::vector<std::int64_t> fill(adj_offset_.begin(), adj_offset_.end() - 1);
+  for (std::int64_t k = 0; k < static_cast<std::int64_t>(terms_.size()); ++k) {
+    adj_contact_[fill[terms_[k].i]++] = 2 * k;
+    if (terms_[k].j >= 0) adj_contact_[fill[terms_[k].j]++] = 2 * k + 1;
+  }
+}
+
+void Network::Multiply(const Eigen::VectorXd& u, Eigen::VectorXd* y) const {
+  const std::int64_t nc = static_cast<std::int64_t>(terms_.size());
+  scratch_f_.resize(nc);
+#pragma omp parallel for schedule(static) if (nc > kParallelMin)
+  for (std::int64_t k = 0; k < nc; ++k) {
+    const ContactTerm& t = terms_[k];
+    Vec3 v_rel = u.segment<3>(6 * t.i) + u.segment<3>(6 * t.i + 3).cross(t.c_i);
+    if (t.j >= 0) v_rel -= u.segment<3>(6 * t.j) + u.segment<3>(6 * t.j + 3).cross(t.c_j);
+    const double vn = v_rel.dot(t.n);
+    scratch_f_[k] = t.c_t * v_rel + (t.c_n - t.c_t) * vn * t.n;  // D v_rel
+  }
+  y->resize(6 * num_particles_);
+#pragma omp parallel for schedule(static) if (num_particles_ > kParallelMin)
+  for (std::int64_t p = 0; p < num_particles_; ++p) {
+    Vec3 f = Vec3::Zero(), m = Vec3::Zero();
+    for (std::int64_t e = adj_offset_[p]; e < adj_offset_[p + 1]; ++e) {
+      const std::int64_t k = adj_contact_[e] >> 1;
+      const ContactTerm& t = terms_[k];
+      if ((adj_contact_[e] & 1) == 0) { f += scratch_f_[k]; m += t.c_i.cross(scratch_f_[k]); }
+      else { f -= scratch_f_[k]; m -= t.c_j.cross(scratch_f_[k]); }
+    }
+    y->segment<3>(6 * p) = f;
+    y->segment<3>(6 * p + 3) = m;
+  }
+}
+
+void Network::StaticForce(Eigen::VectorXd* b) const {
+  b->setZero(6 * num_particles_);
+#pragma omp parallel for schedule(static) if (num_particles_ > kParallelMin)
+  for (std::int64_t p = 0; p < num_particles_; ++p) {
+    Vec3 f = Vec3::Zero(), m = Vec3::Zero();
+    for (std::int64_t e = adj_offset_[p]; e < adj_offset_[p + 1]; ++e) {
+      const ContactTerm& t = terms_[adj_contact_[e] >> 1];
+      const Vec3 fi = -t.f0 * t.n;  // force on i: -F_n n (PHYSICS.md "Forces")
+      if ((adj_contact_[e] & 1) == 0) { f += fi; m += t.c_i.cross(fi); }
+      else { f -= fi; m -= t.c_j.cross(fi); }
+    }
+    b->segment<3>(6 * p) = f;
+    b->segment<3>(6 * p + 3) = m;
+  }
+}
+
+void Network::DiagonalBlocks(std::vector<Mat6>* blocks) const {
+  blocks->assign(num_particles_, Mat6::Zero());
+#pragma omp parallel for schedule(static) if (num_particles_ > kParallelMin)
+  for (std::int64_t p = 0; p < num_particles_; ++p) {
+    Mat6& blk = (*blocks)[p];
+    for (std::int64_t e = adj_offset_[p]; e < adj_offset_[p + 1]; ++e) {
+      const ContactTerm& t = terms_[adj_contact_[e] >> 1];
+      const Mat3 D = DampingMatrix(t);
+      const Mat3 C = Skew((adj_contact_[e] & 1) == 0 ? t.c_i : t.c_j);
+      blk.topLeftCorner<3, 3>() += D;
+      blk.topRightCorner<3, 3>() -= D * C;
+      blk.bottomLeftCorner<3, 3>() += C * D;
+      blk.bottomRightCorner<3, 3>() -= C * D * C;
+    }
+  }
+}
+
+void Network::GershgorinBounds(const std::vector<double>& masses, const std::vector<double>& inertias,
+                               std::vector<double>* bound) const {
+  // Gershgorin on the symmetric S = M^-1/2 K M^-1/2 (same eigenvalues as M^-1 K, unit-consistent).
+  bound->assign(num_particles_, 0.0);
+#pragma omp parallel for schedule(static) if (num_particles_ > kParallelMin)
+  for (std::int64_t p = 0; p < num_particles_; ++p) {
+    Vec6 w_self;
+    w_self << Vec3::Constant(1.0 / std::sqrt(masses[p])), Vec3::Constant(1.0 / std::sqrt(inertias[p]));
+    Vec6 rows = Vec6::Zero();
+    for (std::int64_t e = adj_offset_[p]; e < adj_offset_[p + 1]; ++e) {
+      const ContactTerm& t = terms_[adj_contact_[e] >> 1];
+      const bool side_i = (adj_contact_[e] & 1) == 0;
+      const Mat3 D = DampingMatrix(t);
+      const Mat3 Cs = Skew(side_i ? t.c_i : t.c_j), Co = Skew(side_i ? t.c_j : t.c_i);
+      Mat6 diag, off;
+      diag << D, -D * Cs, Cs * D, -Cs * D * Cs;
+      off << -D, D * Co, -Cs * D, Cs * D * Co;  // B_s^T D B_o
+      rows += (w_self.asDiagonal() * diag * w_self.asDiagonal()).cwiseAbs().rowwise().sum();
+      if (t.j >= 0) {
+        const std::int64_t q = side_i ? t.j : t.i;
+        Vec6 w_other;
+        w_other << Vec3::Constant(1.0 / std::sqrt(masses[q])), Vec3::Constant(1.0 / std::sqrt(inertias[q]));
+        rows += (w_self.asDiagonal() * off * w_other.asDiagonal()).cwiseAbs().rowwise().sum();
+      }
+    }
+    (*bound)[p] = rows.maxCoeff();
+  }
+}
+
+void Network::NormalDampingRates(const std::vector<double>& masses, std::vector<double>* rate) const {
+  rate->assign(num_particles_, 0.0);
+  for (const ContactTerm& t : terms_) {
+    (*rate)[t.i] += t.c_n / masses[t.i];
+    if (t.j >= 0) (*rate)[t.j] += t.c_n / masses[t.j];
+  }
+}
+
+double Network::Dissipation(const Eigen::VectorXd& u) const {
+  Eigen::VectorXd y;
+  Multiply(u, &y);
+  return DeterministicDot(u, y);
+}
+
+double Network::MaxRelativeRate(const DemState& s, const Eigen::VectorXd& u) const {
+  const std::int64_t nc = static_cast<std::int64_t>(terms_.size());
+  double rate = 0.0;
+#pragma omp parallel for schedule(static) reduction(max : rate) if (nc > kParallelMin)
+  for (std::int64_t k = 0; k < nc; ++k) {
+    const ContactTerm& t = terms_[k];
+    const DemContact& c = s.contacts[k];
+    Vec3 v_rel = u.segment<3>(6 * t.i) + u.segment<3>(6 * t.i + 3).cross(t.c_i);
+    if (t.j >= 0) v_rel -= u.segment<3>(6 * t.j) + u.segment<3>(6 * t.j + 3).cross(t.c_j);
+    const double vn = v_rel.dot(t.n);
+    const double ut = (v_rel - vn * t.n).norm();
+    const double a = c.neck_radius_m;
+    double r;
+    if (t.k_n > 0.0 || t.c_n == 0.0) {
+      const double rmin = t.j >= 0 ? std::min(s.radius_m[t.i], s.radius_m[t.j]) : s.radius_m[t.i];
+      r = std::abs(vn) / std::max(c.overlap_m, 1e-3 * rmin);
+    } else {
+      const double R = EquivalentRadius(s, c);
+      r = std::max(R * std::abs(vn) / (a * a), ut / a);  // |da/dt|/a (seed 001: da/dt = R V_n/a), slip/a
+    }
+    rate = std::max(rate, r);
+  }
+  return rate;
+}
+
+double Network::GapClosingLimit(const DemState& s, const Eigen::VectorXd& u, double overshoot_frac) const {
+  double limit = kInf;
+  std::vector<std::int64_t> first(s.size() + 1, 0);
+  for (const DemContact& c : s.contacts) ++first[c.i + 1];
+  for (std::int64_t p = 0; p < s.size(); ++p) first[p + 1] += first[p];
+#pragma omp parallel for schedule(dynamic, 256) reduction(min : limit) if (s.size() > kParallelMin)
+  for (std::int64_t i = 0; i < s.size(); ++i) {
+    for (const std::int64_t* it = neighbours_.begin(i); it != neighbours_.end(i); ++it) {
+      const std::int64_t j = *it;
+      bool exists = false;
+      for (std::int64_t k = first[i]; k < first[i + 1] && !exists; ++k) exists = s.contacts[k].j == j;
+      if (exists) continue;
+      const ContactGeometry g = SphereSphereGeometry(s.position_m[i], s.radius_m[i], s.position_m[j], s.radius_m[j]);
+      const Vec3 v_rel = RelativeVelocity(g, u.segment<3>(6 * i), u.segment<3>(6 * i + 3),
+                                          u.segment<3>(6 * j), u.segment<3>(6 * j + 3));
+      const double vn = NormalApproachRate(g, v_rel);
+      if (vn <= 0.0) continue;
+      const double gap = std::max(-g.overlap_m, 0.0);
+      if (gap >= 0.5 * neighbours_.skin_m()) continue;  // independent of when the list was built
+      limit = std::min(limit, (gap + overshoot_frac * std::min(s.radius_m[i], s.radius_m[j])) / vn);
+    }
+  }
+  return limit;
+}
+
+}  // namespace tomosinter::dem

@@ -1,0 +1,109 @@
+// The viscous contact network of one step: contact detection (form on touch, break on separation),
+// neck update, evaluation of the registered contact laws, and the linear operators both integrators
+// use (PHYSICS.md "Time integration"). Unknowns are 6 per particle: u_p = [v_p; w_p] (world frame).
+//
+// Generalised contact force (PHYSICS.md "Forces"): with B_k u = v_rel of contact k and
+// D_k = c_n n n^T + c_t (I - n n^T), the generalised force on the particles is
+//   g(u) = b - K u,   b = sum_k B_k^T (-F0_k n_k),   K = sum_k B_k^T D_k B_k  (symmetric PSD),
+// where B_k^T f = [f; c_i x f] on i and [-f; -c_j x f] on j. The time unit of velocities is whatever
+// the caller's Delta_b is in: the implicit solver passes Delta_b/Delta_b,ref (reduced time theta),
+// the explicit solver the physical Delta_b (seconds).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "core/material.h"
+#include "dem/contact_law.h"
+#include "dem/neighbors.h"
+#include "dem/options.h"
+#include "dem/state.h"
+
+namespace tomosinter::dem {
+
+// Loops shorter than this run serially (OpenMP start-up costs more than it saves).
+inline constexpr std::int64_t kParallelMin = 2048;
+
+using Vec6 = Eigen::Matrix<double, 6, 1>;
+using Mat6 = Eigen::Matrix<double, 6, 6>;
+
+// Linearised data of one contact for the current step.
+struct ContactTerm {
+  std::int64_t i = 0, j = 0;  // j = kWallIndex for a wall
+  Vec3 n = Vec3::UnitX(), c_i = Vec3::Zero(), c_j = Vec3::Zero();
+  double c_n = 0.0;   // normal viscosity incl. elastic linearisation / damping
+  double c_t = 0.0;   // tangential viscosity
+  double f0 = 0.0;    // static normal force (positive = repulsive)
+  double k_n = 0.0;   // elastic stiffness dF/dh (before linearisation)
+};
+
+class Network {
+ public:
+  // `materials` must outlive the network. Throws OptionError on unknown law names.
+  Network(const std::vector<Material>& materials, const SimulationOptions& options);
+
+  // Seeds contact history from the initial state's geometry and measured necks (`measured_a0` per
+  // contact of s.contacts, 0 = none). Refuses overlaps above max_initial_overlap_frac (InputError).
+  void SeedContacts(DemState* s);
+
+  // Updates contacts (form/break/necks) from the current positions and radii. Returns the number of
+  // contacts that formed and broke.
+  void UpdateContacts(DemState* s, std::int64_t* formed = nullptr, std::int64_t* broken = nullptr);
+
+  // Evaluates the laws: fills terms(). `delta_b_of_material[m]` is Delta_b of material m in the
+  // caller's time unit; `elastic_dt` linearises elastic laws (c_n += k_n * elastic_dt);
+  // `masses` (explicit damping of elastic contacts) may be empty.
+  // Sets kContactEquilibrium on contacts whose neck reached the dihedral equilibrium.
+  void Evaluate(DemState* s, const std::vector<double>& delta_b_of_material, double elastic_dt,
+                const std::vector<double>& masses);
+
+  const std::vector<ContactTerm>& terms() const { return terms_; }
+  std::int64_t num_particles() const { return num_particles_; }
+
+  // y = K u (u, y: 6 N).
+  void Multiply(const Eigen::VectorXd& u, Eigen::VectorXd* y) const;
+  // b = sum_k B_k^T (-F0_k n_k).
+  void StaticForce(Eigen::VectorXd* b) const;
+  // Diagonal 6x6 blocks of K.
+  void DiagonalBlocks(std::vector<Mat6>* blocks) const;
+  // Gershgorin row bound per particle: max over the particle's rows of sum_c |K_rc| / sqrt(M_r M_c),
+  // M = (m, m, m, I, I, I) of `masses`, `inertias`. lambda_max(M^-1 K) <= max_p bound[p].
+  void GershgorinBounds(const std::vector<double>& masses, const std::vector<double>& inertias,
+                        std::vector<double>* bound) const;
+  // Per particle: sum of the normal viscosities of its contacts / mass (1/s): the slowest inertial
+  // relaxation rate of the particle's normal approach, used by the explicit lag control.
+  void NormalDampingRates(const std::vector<double>& masses, std::vector<double>* rate) const;
+  // Viscous dissipation rate u^T K u - (elastic part) is not separated: returns u^T K u.
+  double Dissipation(const Eigen::VectorXd& u) const;
+
+  // Largest rate of relative change over contacts for velocities u (per unit of the caller's time):
+  // max(|da/dt|/a, |u_t|/a) with da/dt = (R/a) V_n (seed 001), and for elastic contacts |V_n|/h_ref.
+  double MaxRelativeRate(const DemState& s, const Eigen::VectorXd& u) const;
+  // Largest step that lets no non-contact neighbour pair close its gap by more than the gap plus
+  // `overshoot_m`: min over pairs (gap + overshoot)/closing speed. +inf when nothing closes.
+  double GapClosingLimit(const DemState& s, const Eigen::VectorXd& u, double overshoot_frac) const;
+
+  const ContactLaw& LawFor(const DemState& s, std::int64_t i, std::int64_t j) const;
+  double EquivalentRadius(const DemState& s, const DemContact& c) const;
+  double mean_radius_m() const { return mean_radius_m_; }
+
+ private:
+  void RebuildAdjacency();
+  ContactGeometry Geometry(const DemState& s, const DemContact& c) const;
+  bool Sinters(const DemState& s, std::int64_t p) const;
+
+  const std::vector<Material>& materials_;
+  SimulationOptions options_;
+  ContactLaw law_mm_, law_mi_, law_ii_, law_wall_;
+  NeighbourList neighbours_;
+  double mean_radius_m_ = 0.0;
+  std::int64_t num_particles_ = 0;
+  std::vector<ContactTerm> terms_;
+  std::vector<std::int64_t> adj_offset_, adj_contact_;  // per particle: contact indices (sign = side)
+  mutable std::vector<Vec3> scratch_f_;
+};
+
+// Deterministic blocked dot product (fixed block partition, independent of the thread count).
+double DeterministicDot(const Eigen::VectorXd& a, const Eigen::VectorXd& b);
+
+}  // namespace tomosinter::dem

@@ -1,0 +1,4 @@
+# Tests of the dem library (ctest -R dem).
+foreach(name contact_law two_sphere cluster)
+  tomosinter_add_test(NAME dem_${name}_test SRCS ${name}_test.cc LINK dem)
+endforeach()
