@@ -298,6 +298,23 @@ void ExperimentStore::WriteScanVolume(std::int64_t index, const AnyVolume& volum
   io_internal::WriteVolumeDataset(g.get(), "volume", volume, gzip_level, 64);
 }
 
+void ExperimentStore::LinkScanVolume(std::int64_t index, const std::string& spec) {
+  const std::string p = "/scans/" + Indexed("scan", index);
+  const hid_t f = impl_->Write();
+  if (h5::KindOf(f, p) != h5::ObjectKind::kGroup) throw FileError(impl_->path, p + " does not exist; write the scan first");
+  h5::Handle g = h5::OpenGroup(f, p);
+  h5::WriteAttribute(g.get(), "source", spec);
+  h5::DeleteIfExists(g.get(), "volume");
+  const auto [file, dataset] = SplitHdf5Spec(spec);
+  if (!dataset.empty() && h5::IsHdf5File(file)) {
+    std::error_code ec;
+    const std::string absolute = fs::absolute(file, ec).string();
+    if (H5Lcreate_external(absolute.c_str(), dataset.c_str(), g.get(), "volume", H5P_DEFAULT, H5P_DEFAULT) < 0) {
+      throw FileError(impl_->path, "cannot create the external link " + p + "/volume -> " + spec);
+    }
+  }
+}
+
 bool ExperimentStore::HasScanVolume(std::int64_t index) const {
   const std::string p = "/scans/" + Indexed("scan", index);
   const hid_t f = impl_->Read();
@@ -316,7 +333,16 @@ AnyVolume ExperimentStore::ReadScanVolume(std::int64_t index, const ReadOptions&
     if (src.empty()) throw FileError(impl_->path, p + " has no volume and no source");
     return ReadVolume(src, options);
   }
+  options.Check();
   io_internal::Source src = io_internal::ProbeVolumeDataset(f, p + "/volume");
+  // Same voxel-size policy as ReadVolume: the file (dataset, then the scan group's voxel_size_m),
+  // else the option, else an error unless unknown sizes are allowed.
+  if (!src.info.voxel_size_from_file) {
+    src.info.voxel_size_m = options.voxel_size_m.value_or(0.0);
+    if (src.info.voxel_size_m <= 0.0 && !options.allow_unknown_voxel_size) {
+      throw FileError(impl_->path, p + "/volume carries no voxel size; give one (ReadOptions::voxel_size_m)");
+    }
+  }
   AnyVolume v = io_internal::MakeVolume(src.info.dtype, src.info.shape);
   io_internal::ReadVolumeDataset(f, p + "/volume", src.info.dtype, 0, src.info.shape.nz, v);
   std::visit(

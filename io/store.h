@@ -110,6 +110,10 @@ class ExperimentStore {
   ScanSeries ReadScans() const;
   // Volume of a scan: stored inside (chunked gzip dataset `volume`), or referenced by ScanInfo::source.
   void WriteScanVolume(std::int64_t index, const AnyVolume& volume, int gzip_level = 4);
+  // References a volume outside the store: sets the scan's `source` attribute to `spec` and, for an
+  // HDF5 spec `file.h5:/dataset`, also makes `volume` an HDF5 external link (absolute path) to it, so
+  // h5py users read it as if it were inside. The scan group must exist (WriteScan first).
+  void LinkScanVolume(std::int64_t index, const std::string& spec);
   bool HasScanVolume(std::int64_t index) const;  // stored inside or a source that exists
   AnyVolume ReadScanVolume(std::int64_t index, const ReadOptions& options = {}) const;
 

@@ -87,6 +87,7 @@ PageInfo ReadPage(const TiffFile& f, std::int64_t page, std::int64_t file_size) 
     f.Fail("unsupported TIFF: " + std::to_string(spp) + " samples per pixel, photometric " +
            std::to_string(photometric) + where + "; supported: one grey sample per pixel");
   }
+  if (sf == SAMPLEFORMAT_VOID && bps <= 16) sf = SAMPLEFORMAT_UINT;  // "untyped" 8/16-bit: unsigned
   if (bps == 8 && sf == SAMPLEFORMAT_UINT) p.dtype = DType::kUInt8;
   else if (bps == 16 && sf == SAMPLEFORMAT_UINT) p.dtype = DType::kUInt16;
   else if (bps == 32 && sf == SAMPLEFORMAT_IEEEFP) p.dtype = DType::kFloat32;

@@ -151,6 +151,18 @@ TEST(IoStore, EverythingElseRoundTrips) {
   EXPECT_EQ(v.voxel_size_m(), 1.6e-6);
   EXPECT_EQ(v.origin_m(), volume.origin_m());
   EXPECT_THROW(s.ReadScanVolume(1), FileError);
+  {
+    // A volume without voxel size in a scan of unknown voxel size: the option, else an error.
+    ExperimentStore w = ExperimentStore::Create(dir / "nosize.h5");
+    w.WriteScan(0, Scan{});
+    w.WriteScanVolume(0, VolumeU8(Shape3{2, 2, 2}, 1));
+    w.Close();
+    const ExperimentStore r = ExperimentStore::Open(dir / "nosize.h5");
+    ExpectThrowWith<FileError>([&] { r.ReadScanVolume(0); }, {"nosize.h5", "no voxel size"});
+    ReadOptions ro;
+    ro.voxel_size_m = 5e-6;
+    EXPECT_EQ(VoxelSizeOfAny(r.ReadScanVolume(0, ro)), 5e-6);
+  }
   ASSERT_EQ(s.NumTruthScans(), 1);
   ExpectSameScan(truth, s.ReadTruthScan(0));
   EXPECT_EQ(s.TruthMotionNames(), std::vector<std::string>{"rigid"});
@@ -207,6 +219,36 @@ TEST(IoStore, EverythingElseRoundTrips) {
   EXPECT_EQ(s.ReadStageOptions("segment"), "[segment]\nthreshold = 0.5\n");
   EXPECT_EQ(s.ReadStageOptions("track"), "");
   EXPECT_EQ(s.ReadTable("/diagnostics/residuals").values, motion.values);
+}
+
+TEST(IoStore, ExternalVolumes) {
+  TempDir dir;
+  const auto h5vol = testing::RandomVolume<float>(Shape3{5, 6, 7}, 31, 2e-6);
+  const auto tifvol = testing::RandomVolume<std::uint8_t>(Shape3{4, 4, 3}, 32, 3e-6);
+  WriteVolume(h5vol, dir / "recon.h5:/entry/data/vol");
+  WriteVolume(tifvol, dir / "scan1.tif");
+  {
+    ExperimentStore s = ExperimentStore::Create(dir / "e.h5");
+    s.WriteScan(0, RandomScan(0, 3, 1));
+    s.WriteScan(1, RandomScan(1, 3, 2));
+    s.LinkScanVolume(0, dir / "recon.h5:/entry/data/vol");
+    s.LinkScanVolume(1, dir / "scan1.tif");
+    EXPECT_THROW(s.LinkScanVolume(2, dir / "scan1.tif"), FileError);  // no scan_0002 yet
+  }
+  const ExperimentStore s = ExperimentStore::Open(dir / "e.h5");
+  EXPECT_EQ(s.ReadScan(0).info.source, dir / "recon.h5:/entry/data/vol");
+  EXPECT_TRUE(s.HasScanVolume(0));
+  EXPECT_TRUE(s.HasScanVolume(1));
+  const auto a = std::get<VolumeF32>(s.ReadScanVolume(0));  // through the external link
+  EXPECT_TRUE(testing::SameVoxels(h5vol, a));
+  EXPECT_EQ(a.voxel_size_m(), 2e-6);
+  const auto b = std::get<VolumeU8>(s.ReadScanVolume(1));  // through the source path
+  EXPECT_TRUE(testing::SameVoxels(tifvol, b));
+  // The link is also visible to plain HDF5 readers as /scans/scan_0000/volume.
+  EXPECT_TRUE(testing::SameVoxels(h5vol, std::get<VolumeF32>(ReadVolume(dir / "e.h5:/scans/scan_0000/volume"))));
+  std::filesystem::remove(dir / "recon.h5");
+  EXPECT_FALSE(s.HasScanVolume(0));
+  ExpectThrowWith<FileError>([&] { s.ReadScanVolume(0); }, {"recon.h5"});
 }
 
 TEST(IoStore, RefusesForeignFiles) {

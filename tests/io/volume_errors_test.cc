@@ -61,7 +61,9 @@ TEST(IoVolumeErrors, TruncatedTiff) {
     ExpectThrowWith<FileError>([&] { ReadVolume(path); }, {path, "TIFF"});
   }
   // Garbage after a TIFF magic.
-  WriteBytes(dir / "g.tif", std::string("II*\0", 4) + std::string(20, '\xff'));
+  std::string garbage("II*\0", 4);
+  garbage.append(20, '\xff');
+  WriteBytes(dir / "g.tif", garbage);
   ExpectThrowWith<FileError>([&] { ReadVolume(dir / "g.tif"); }, {dir / "g.tif"});
 }
 
@@ -106,6 +108,37 @@ TEST(IoVolumeErrors, MismatchedSlicesInFolder) {
   WriteVolume(RandomVolume<std::uint8_t>(Shape3{8, 8, 1}, 1), dir / "multi/a_0.tif");
   WriteVolume(RandomVolume<std::uint8_t>(Shape3{8, 8, 2}, 2), dir / "multi/a_1.tif");
   ExpectThrowWith<FileError>([&] { ProbeVolume(dir / "multi"); }, {"a_1.tif", "several pages"});
+}
+
+TEST(IoVolumeErrors, EdfFolderMismatchAndTruncatedHeaders) {
+  TempDir dir;
+  std::filesystem::create_directories(dir / "edf");
+  auto edf = [](int nx, const char* type, std::size_t bytes) {
+    return "{\nDim_1 = " + std::to_string(nx) + " ;\nDim_2 = 4 ;\nDataType = " + type + " ;\n}\n" + std::string(bytes, 'x');
+  };
+  WriteBytes(dir / "edf/s_1.edf", edf(4, "UnsignedShort", 32));
+  WriteBytes(dir / "edf/s_2.edf", edf(5, "UnsignedShort", 40));
+  ExpectThrowWith<FileError>([&] { ProbeVolume(dir / "edf"); }, {dir / "edf", "s_2.edf", "5x4", "4x4"});
+  WriteBytes(dir / "edf/s_2.edf", edf(4, "FloatValue", 64));
+  ExpectThrowWith<FileError>([&] { ProbeVolume(dir / "edf"); }, {"s_2.edf", "float32", "uint16"});
+  WriteBytes(dir / "open.edf", "{\nDim_1 = 4 ;\nDim_2 = 4 ;\n");
+  ExpectThrowWith<FileError>([&] { ProbeVolume(dir / "open.edf"); }, {dir / "open.edf", "no closing"});
+  // NRRD / MetaImage whose data is shorter than the header says.
+  const std::string nrrd = "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 4 4 4\nspacings: 1 1 1\n";
+  WriteBytes(dir / "short.nrrd", nrrd + "encoding: raw\n\n" + std::string(40, 'x'));
+  ExpectThrowWith<FileError>([&] { ReadVolume(dir / "short.nrrd"); }, {dir / "short.nrrd", "truncated", "file has"});
+  std::string gz_head = nrrd + "encoding: gzip\n\n";
+  gz_head.append("\x1f\x8b\x08\x00", 4);
+  gz_head.append(10, '\0');
+  WriteBytes(dir / "short_gz.nrrd", gz_head);
+  ExpectThrowWith<FileError>([&] { ReadVolume(dir / "short_gz.nrrd"); }, {dir / "short_gz.nrrd", "compressed data"});
+  WriteBytes(dir / "ascii.nrrd", nrrd + "encoding: ascii\n\n1 2 3");
+  ExpectThrowWith<FileError>([&] { ReadVolume(dir / "ascii.nrrd"); }, {dir / "ascii.nrrd", "encoding 'ascii'"});
+  WriteBytes(dir / "short.mha", "NDims = 3\nDimSize = 4 4 4\nElementType = MET_SHORT\nElementDataFile = LOCAL\n");
+  ExpectThrowWith<FileError>([&] { ReadVolume(dir / "short.mha"); }, {dir / "short.mha", "MET_SHORT"});
+  WriteBytes(dir / "aniso.mha", "NDims = 3\nDimSize = 2 2 2\nElementSpacing = 1 1 2\nElementType = MET_UCHAR\n"
+                                "ElementDataFile = LOCAL\n" + std::string(8, 'x'));
+  ExpectThrowWith<FileError>([&] { ReadVolume(dir / "aniso.mha"); }, {dir / "aniso.mha", "non-cubic"});
 }
 
 TEST(IoVolumeErrors, UnsupportedTiffSampleFormats) {

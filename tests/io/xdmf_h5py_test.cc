@@ -102,7 +102,7 @@ TEST(IoXdmf, WellFormedAndReferencesExistingDatasets) {
   EXPECT_EQ(polyvertex, 3u + 1u + 2u);
   // Every DataItem: "<file>:<dataset>" relative to the XDMF folder, dataset exists with that length.
   const std::regex item_re(R"re(<DataItem Dimensions="(\d+)" NumberType="(\w+)" Precision="(\d)" Format="HDF">([^<:]+):([^<]+)</DataItem>)re");
-  std::size_t items = 0;
+  std::size_t items = 0, connectivity_items = 0;
   for (auto it = std::sregex_iterator(xml.begin(), xml.end(), item_re); it != std::sregex_iterator(); ++it, ++items) {
     const std::string file = dir / (*it)[4].str();
     ASSERT_TRUE(std::filesystem::exists(file)) << file;
@@ -119,10 +119,17 @@ TEST(IoXdmf, WellFormedAndReferencesExistingDatasets) {
     hid_t ty = H5Dget_type(d);
     EXPECT_EQ(std::to_string(H5Tget_size(ty)), (*it)[3].str()) << dataset;
     EXPECT_EQ(H5Tget_class(ty) == H5T_FLOAT, (*it)[2].str() == "Float") << dataset;
+    if (dataset.rfind("/polyvertex_", 0) == 0) {  // connectivity sidecar: 0..n-1
+      ++connectivity_items;
+      std::vector<std::int64_t> index(n);
+      H5Dread(d, H5T_NATIVE_INT64, H5S_ALL, H5S_ALL, H5P_DEFAULT, index.data());
+      for (hsize_t k = 0; k < n; ++k) EXPECT_EQ(index[k], static_cast<std::int64_t>(k)) << dataset;
+    }
     H5Tclose(ty), H5Sclose(sp), H5Dclose(d), H5Fclose(f);
   }
-  // 6 grids x (3 geometry + at least id, r, material, flags, qw..qz).
-  EXPECT_GE(items, 6u * 12u);
+  // 6 grids x (connectivity + 3 geometry + at least id, r, material, flags, qw..qz).
+  EXPECT_EQ(connectivity_items, 6u);
+  EXPECT_GE(items, 6u * 13u);
   // Python's XML parser agrees, where available.
   if (std::system("/usr/bin/python3 -c 'import xml.etree.ElementTree' > /dev/null 2>&1") == 0) {
     const std::string cmd = "/usr/bin/python3 -c \"import xml.etree.ElementTree as E,sys; E.parse(sys.argv[1])\" '" + xdmf + "'";
