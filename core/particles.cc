@@ -36,7 +36,6 @@ ParticleIndex ParticleSet::Add(ParticleId pid, const Vec3& position, double radi
   material.push_back(mat);
   world_from_particle.push_back(Quat::Identity());
   flags.push_back(kParticleNone);
-  if (!quality.empty()) quality.emplace_back();
   lookup_valid_ = false;
   return size() - 1;
 }

@@ -28,6 +28,7 @@ class ParticleSet {
   void clear();
 
   // Appends a particle with identity orientation, material 0 and no flags; returns its index.
+  // `quality` is not touched: it is either empty or kept aligned by the caller (one push_back per Add).
   ParticleIndex Add(ParticleId pid, const Vec3& position_m, double radius_m,
                     std::int32_t material = 0);
 
@@ -49,7 +50,7 @@ class ParticleSet {
   std::vector<std::int32_t> material;   // index into the scene's material table
   std::vector<Quat> world_from_particle;  // orientation, body -> world
   std::vector<std::uint32_t> flags;     // ParticleFlag bits
-  std::vector<ParticleQuality> quality; // segmentation quality (may be empty: size 0)
+  std::vector<ParticleQuality> quality; // segmentation quality: empty, or one entry per particle
 
  private:
   mutable std::unordered_map<ParticleId, ParticleIndex> lookup_;

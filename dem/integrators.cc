@@ -7,11 +7,15 @@
 #include "core/error.h"
 #include "core/units.h"
 
+#include <Eigen/SparseCholesky>
+
 namespace tomosinter::dem {
 
 namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr double kGapOvershootFrac = 1e-3;  // new contacts land with h0 <= 1e-3 min(R_i, R_j)
+constexpr double kGapOvershootFrac = 1e-3;
+// Up to this many particles the implicit system is solved by sparse LDL^T instead of CG.
+constexpr std::int64_t kDirectSolveMaxParticles = 1500;  // new contacts land with h0 <= 1e-3 min(R_i, R_j)
 
 Eigen::VectorXd PackVelocities(const DemState& s) {
   Eigen::VectorXd u(6 * s.size());
@@ -110,7 +114,7 @@ class ImplicitIntegrator : public Integrator {
       u = u_old;
       st.cg_iterations += SolveBlockJacobiCG(*c_.network, reg_m, reg_i, fixed, rhs, o.cg_tolerance,
                                              o.cg_max_iterations, &u, &st.cg_residual);
-      const double rate = c_.network->MaxRelativeRate(*s, u);
+      const double rate = c_.network->MaxRelativeRate(*s, u, o.implicit_tolerance);
       double d_acc = rate > 0.0 ? o.implicit_tolerance / rate : kInf;
       d_acc = std::min(d_acc, c_.network->GapClosingLimit(*s, u, kGapOvershootFrac));
       if (s->next_step > 0.0) d_acc = std::min(d_acc, 2.0 * s->next_step);
@@ -182,7 +186,7 @@ class ExplicitIntegrator : public Integrator {
         v_qs.segment<6>(6 * p) = a.ldlt().solve(b.segment<6>(6 * p));
       }
     }
-    const double rate = std::max(c_.network->MaxRelativeRate(*s, v), c_.network->MaxRelativeRate(*s, v_qs));
+    const double rate = std::max(c_.network->MaxRelativeRate(*s, v, o.explicit_tolerance), c_.network->MaxRelativeRate(*s, v_qs, o.explicit_tolerance));
     // Inertial lag: with uniform mass scaling s = dt g_max/(2 safety), the slowest normal relaxation
     // time of a particle is s m_p / C_n,p = dt L/(2 safety), L = g_max / min_p(C_n,p/m_p). Keeping it
     // below explicit_tolerance / rate bounds the lag error like the implicit step bounds its own.
@@ -195,16 +199,18 @@ class ExplicitIntegrator : public Integrator {
     double dt_auto = rate > 0.0 ? o.explicit_tolerance / rate * std::min(1.0, 2.0 * o.explicit_stability_safety / spread) : kInf;
     dt_auto = std::min({dt_auto, c_.network->GapClosingLimit(*s, v, kGapOvershootFrac),
                         c_.network->GapClosingLimit(*s, v_qs, kGapOvershootFrac)});
-    dt_auto *= s->lag_factor;
     if (s->next_step > 0.0) dt_auto = std::min(dt_auto, 1.5 * s->next_step);
     double dt = o.explicit_dt_s > 0.0 ? o.explicit_dt_s : dt_auto;
     dt = std::min(dt, t_target - s->time_s);
 
     // Stability: dt * lambda_max(M_s^-1 K) <= dt * g_max / scaling (Gershgorin), stable below 2.
+    // Elastic springs: dt sqrt(2 k / m_s) <= 2 safety as well.
+    const double w2 = c_.network->MaxSpringRate(mass);
+    const double safety2 = 2.0 * o.explicit_stability_safety;
     double scaling = o.explicit_mass_scaling;
     if (scaling == 0.0) {
-      scaling = std::max(1.0, dt * g_max / (2.0 * o.explicit_stability_safety));
-    } else if (dt * g_max / scaling > 2.0) {
+      scaling = std::max({1.0, dt * g_max / safety2, dt * dt * w2 / (safety2 * safety2)});
+    } else if (dt * g_max / scaling > 2.0 || dt * std::sqrt(w2 / scaling) > 2.0) {
       if (o.explicit_on_unstable == "refuse") {
         throw NumericalError(
             "explicit step dt = " + internal::ToString(dt) + " s exceeds the stability bound 2 m_s/C = " +
@@ -213,7 +219,8 @@ class ExplicitIntegrator : public Integrator {
             " > 2, mass scaling " + internal::ToString(scaling) +
             "); lower explicit_dt_s, raise explicit_mass_scaling or set explicit_on_unstable = adapt");
       }
-      dt = 2.0 * o.explicit_stability_safety * scaling / g_max;
+      dt = std::min(g_max > 0.0 ? safety2 * scaling / g_max : kInf,
+                    w2 > 0.0 ? safety2 * std::sqrt(scaling / w2) : kInf);
     }
     st.stability_number = g_max > 0.0 ? dt * g_max / scaling : 0.0;
 
@@ -231,10 +238,8 @@ class ExplicitIntegrator : public Integrator {
     st.inertia_ratio = p_diss > 0.0 ? p_inertia / p_diss : 0.0;
     // Inertial-lag feedback: the ratio of inertial to viscous power is the relative velocity lag of
     // the mass-scaled dynamics behind the quasi-static solution; keep it near explicit_tolerance.
-    if (st.inertia_ratio > o.explicit_tolerance)
-      s->lag_factor *= std::max(0.5, o.explicit_tolerance / st.inertia_ratio);
-    else if (st.inertia_ratio < 0.25 * o.explicit_tolerance)
-      s->lag_factor = std::min(1.0, 1.2 * s->lag_factor);
+    // Measured lag spread: the inertial/viscous power ratio is ~ tau_slow * rate with
+    // tau_slow = L dt/(2 safety); its moving average replaces the prior L when larger (soft modes).
     Advance(s, v_new, dt);
     s->mass_scaling = scaling;
     s->next_step = std::isfinite(dt_auto) ? dt_auto : 0.0;
@@ -267,6 +272,19 @@ int SolveBlockJacobiCG(const Network& net, const std::vector<double>& reg_m,
                        const Eigen::VectorXd& rhs0, double tol, int max_it, Eigen::VectorXd* u,
                        double* residual) {
   const std::int64_t n = net.num_particles();
+  if (n <= kDirectSolveMaxParticles) {  // small systems: sparse LDL^T (exact, deterministic)
+    Eigen::SparseMatrix<double> a;
+    net.AssembleSparse(reg_m, reg_i, fixed, &a);
+    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(a);
+    if (ldlt.info() != Eigen::Success)
+      throw NumericalError("implicit step: sparse LDL^T factorisation of the viscous network failed");
+    Eigen::VectorXd rhs = rhs0;
+    for (std::int64_t p = 0; p < n; ++p)
+      if (fixed[p]) rhs.segment<6>(6 * p).setZero();
+    *u = ldlt.solve(rhs);
+    *residual = 0.0;
+    return 1;
+  }
   auto mask = [&](Eigen::VectorXd* x) {
     for (std::int64_t p = 0; p < n; ++p)
       if (fixed[p]) x->segment<6>(6 * p).setZero();

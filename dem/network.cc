@@ -319,6 +319,38 @@ void Network::DiagonalBlocks(std::vector<Mat6>* blocks) const {
   }
 }
 
+void Network::AssembleSparse(const std::vector<double>& reg_m, const std::vector<double>& reg_i,
+                             const std::vector<char>& fixed, Eigen::SparseMatrix<double>* a) const {
+  std::vector<Eigen::Triplet<double>> trip;
+  trip.reserve(36 * (num_particles_ + 2 * terms_.size()));
+  std::vector<Mat6> blocks;
+  DiagonalBlocks(&blocks);
+  for (std::int64_t p = 0; p < num_particles_; ++p) {
+    if (fixed[p]) {
+      for (int r = 0; r < 6; ++r) trip.emplace_back(6 * p + r, 6 * p + r, 1.0);
+      continue;
+    }
+    Mat6 b = blocks[p];
+    b.diagonal().head<3>().array() += reg_m[p];
+    b.diagonal().tail<3>().array() += reg_i[p];
+    for (int r = 0; r < 6; ++r)
+      for (int c = 0; c < 6; ++c) trip.emplace_back(6 * p + r, 6 * p + c, b(r, c));
+  }
+  for (const ContactTerm& t : terms_) {
+    if (t.j < 0 || fixed[t.i] || fixed[t.j]) continue;
+    const Mat3 D = DampingMatrix(t), Ci = Skew(t.c_i), Cj = Skew(t.c_j);
+    Mat6 off;  // B_i^T D B_j
+    off << -D, D * Cj, -Ci * D, Ci * D * Cj;
+    for (int r = 0; r < 6; ++r)
+      for (int c = 0; c < 6; ++c) {
+        trip.emplace_back(6 * t.i + r, 6 * t.j + c, off(r, c));
+        trip.emplace_back(6 * t.j + c, 6 * t.i + r, off(r, c));
+      }
+  }
+  a->resize(6 * num_particles_, 6 * num_particles_);
+  a->setFromTriplets(trip.begin(), trip.end());
+}
+
 void Network::GershgorinBounds(const std::vector<double>& masses, const std::vector<double>& inertias,
                                std::vector<double>* bound) const {
   // Gershgorin on the symmetric S = M^-1/2 K M^-1/2 (same eigenvalues as M^-1 K, unit-consistent).
@@ -348,6 +380,16 @@ void Network::GershgorinBounds(const std::vector<double>& masses, const std::vec
   }
 }
 
+double Network::MaxSpringRate(const std::vector<double>& masses) const {
+  double w2 = 0.0;
+  for (const ContactTerm& t : terms_) {
+    if (t.k_n <= 0.0) continue;
+    const double m = t.j >= 0 ? std::min(masses[t.i], masses[t.j]) : masses[t.i];
+    w2 = std::max(w2, 2.0 * t.k_n / m);
+  }
+  return w2;
+}
+
 void Network::NormalDampingRates(const std::vector<double>& masses, std::vector<double>* rate) const {
   rate->assign(num_particles_, 0.0);
   for (const ContactTerm& t : terms_) {
@@ -362,7 +404,7 @@ double Network::Dissipation(const Eigen::VectorXd& u) const {
   return DeterministicDot(u, y);
 }
 
-double Network::MaxRelativeRate(const DemState& s, const Eigen::VectorXd& u) const {
+double Network::MaxRelativeRate(const DemState& s, const Eigen::VectorXd& u, double tolerance) const {
   const std::int64_t nc = static_cast<std::int64_t>(terms_.size());
   double rate = 0.0;
 #pragma omp parallel for schedule(static) reduction(max : rate) if (nc > kParallelMin)
@@ -376,11 +418,15 @@ double Network::MaxRelativeRate(const DemState& s, const Eigen::VectorXd& u) con
     const double a = c.neck_radius_m;
     double r;
     if (t.k_n > 0.0 || t.c_n == 0.0) {
-      const double rmin = t.j >= 0 ? std::min(s.radius_m[t.i], s.radius_m[t.j]) : s.radius_m[t.i];
-      r = std::abs(vn) / std::max(c.overlap_m, 1e-3 * rmin);
+      // Elastic contacts equilibrate within a step (their displacement does not scale with the
+      // step in the quasi-static model): they set no accuracy limit.
+      r = 0.0;
     } else {
       const double R = EquivalentRadius(s, c);
-      r = std::max(R * std::abs(vn) / (a * a), ut / a);  // |da/dt|/a (seed 001: da/dt = R V_n/a), slip/a
+      // Allowed change per step: tol * (a + step_neck_floor_frac * R) (young necks grow by absolute
+      // increments); rate = tol * |da/dt| / allowed, da/dt = R V_n / a (seed 001); slip likewise.
+      const double allowed = tolerance * (a + options_.step_neck_floor_frac * R);
+      r = tolerance * std::max(R * std::abs(vn) / a, ut) / allowed;
     }
     rate = std::max(rate, r);
   }

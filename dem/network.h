@@ -13,6 +13,8 @@
 #include <cstdint>
 #include <vector>
 
+#include <Eigen/SparseCore>
+
 #include "core/material.h"
 #include "dem/contact_law.h"
 #include "dem/neighbors.h"
@@ -64,21 +66,28 @@ class Network {
   void Multiply(const Eigen::VectorXd& u, Eigen::VectorXd* y) const;
   // b = sum_k B_k^T (-F0_k n_k).
   void StaticForce(Eigen::VectorXd* b) const;
+  // Assembles A = R + K (R = diag(reg_m, reg_m, reg_m, reg_i, reg_i, reg_i) per particle) as a sparse
+  // matrix; rows and columns of fixed particles are replaced by the identity.
+  void AssembleSparse(const std::vector<double>& reg_m, const std::vector<double>& reg_i,
+                      const std::vector<char>& fixed, Eigen::SparseMatrix<double>* a) const;
   // Diagonal 6x6 blocks of K.
   void DiagonalBlocks(std::vector<Mat6>* blocks) const;
   // Gershgorin row bound per particle: max over the particle's rows of sum_c |K_rc| / sqrt(M_r M_c),
   // M = (m, m, m, I, I, I) of `masses`, `inertias`. lambda_max(M^-1 K) <= max_p bound[p].
   void GershgorinBounds(const std::vector<double>& masses, const std::vector<double>& inertias,
                         std::vector<double>* bound) const;
+  // Largest omega^2 = 2 k_n / m_min over elastic contacts (explicit spring stability: dt omega < 2).
+  double MaxSpringRate(const std::vector<double>& masses) const;
   // Per particle: sum of the normal viscosities of its contacts / mass (1/s): the slowest inertial
   // relaxation rate of the particle's normal approach, used by the explicit lag control.
   void NormalDampingRates(const std::vector<double>& masses, std::vector<double>* rate) const;
   // Viscous dissipation rate u^T K u - (elastic part) is not separated: returns u^T K u.
   double Dissipation(const Eigen::VectorXd& u) const;
 
-  // Largest rate of relative change over contacts for velocities u (per unit of the caller's time):
-  // max(|da/dt|/a, |u_t|/a) with da/dt = (R/a) V_n (seed 001), and for elastic contacts |V_n|/h_ref.
-  double MaxRelativeRate(const DemState& s, const Eigen::VectorXd& u) const;
+  // Largest rate of relative change over contacts for velocities u (per unit of the caller's time),
+  // so that a step tolerance/rate keeps |da| <= tolerance * (a + step_neck_floor_frac * R) and the slip
+  // likewise (da/dt = (R/a) V_n, seed 001); elastic contacts set no limit.
+  double MaxRelativeRate(const DemState& s, const Eigen::VectorXd& u, double tolerance) const;
   // Largest step that lets no non-contact neighbour pair close its gap by more than the gap plus
   // `overshoot_m`: min over pairs (gap + overshoot)/closing speed. +inf when nothing closes.
   double GapClosingLimit(const DemState& s, const Eigen::VectorXd& u, double overshoot_frac) const;

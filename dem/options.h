@@ -19,6 +19,7 @@ struct SimulationOptions {
 
   // --- implicit integrator ---
   double implicit_tolerance = 2e-3;     // largest relative change of a neck radius (and slip/a) per step
+  double step_neck_floor_frac = 0.1;  // step control: |da| per step <= tol * (a + this * R)
   double implicit_regulariser = 1e-6;   // pseudo-inertia M'/dtheta as a fraction of mean diag(K)/M
   double cg_tolerance = 1e-10;          // CG relative residual ||r||/||b||
   int cg_max_iterations = 5000;         // CG iteration limit per step (NumericalError beyond)

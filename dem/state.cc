@@ -158,7 +158,6 @@ void WriteCheckpoint(const std::string& path, const DemState& s, const std::stri
   w.Pod(s.step);
   w.Pod(s.next_step);
   w.Pod(s.mass_scaling);
-  w.Pod(s.lag_factor);
   w.Vector(s.id);
   w.Vector(s.position_m);
   w.Vector(s.velocity_m_per_s);
@@ -188,7 +187,6 @@ DemState ReadCheckpoint(const std::string& path, std::string* digest) {
   s.step = r.Pod<std::int64_t>();
   s.next_step = r.Pod<double>();
   s.mass_scaling = r.Pod<double>();
-  s.lag_factor = r.Pod<double>();
   s.id = r.Vector<ParticleId>();
   s.position_m = r.Vector<Vec3>();
   s.velocity_m_per_s = r.Vector<Vec3>();

@@ -35,7 +35,6 @@ struct DemState {
   std::int64_t step = 0;
   double next_step = 0.0;        // integrator's proposed next step (s or theta units; 0 = unknown)
   double mass_scaling = 1.0;     // explicit: current mass-scaling factor
-  double lag_factor = 1.0;       // explicit: step factor from the inertial-lag feedback (0, 1]
 
   // Particles (index-aligned arrays).
   std::vector<ParticleId> id;

@@ -158,6 +158,14 @@ void WriteFileAtomic(const std::string& path, const std::string& text) {
   }
 }
 
+void EnsureParentFolder(const std::string& path) {
+  const std::filesystem::path parent = std::filesystem::path(path).parent_path();
+  if (parent.empty()) return;
+  std::error_code ec;
+  std::filesystem::create_directories(parent, ec);
+  if (ec) throw FileError(path, "cannot create its folder: " + ec.message());
+}
+
 std::string ParticlesCsv(const ParticleSet& p, double vox) {
   std::ostringstream os;
   os << "id,x,y,z,r";

@@ -36,6 +36,9 @@ HeatingSchedule ReadScheduleCsv(const std::string& path);
 // parent folder. Throws FileError on failure, leaving any existing file untouched.
 void WriteFileAtomic(const std::string& path, const std::string& text);
 
+// Creates the folder that will hold `path` (FileError naming it if that fails).
+void EnsureParentFolder(const std::string& path);
+
 // Formatting helpers (full double precision, "%.9g" style).
 std::string ParticlesCsv(const ParticleSet& p, double voxel_size_m = 0.0);  // + *_vox if voxel size
 std::string ContactsCsv(const ContactSet& c);

@@ -146,6 +146,24 @@ void OptionReader::Get(const std::string& key, std::vector<std::string>* value) 
   *value = std::move(out);
 }
 
+bool OptionReader::GetText(const std::string& key, std::string* text) {
+  impl_->known.insert(key);
+  if (!Has(key)) return false;
+  const toml::node& n = *impl_->table->get(key);
+  if (auto s = n.value_exact<std::string>()) *text = *s;
+  else if (auto b = n.value_exact<bool>()) *text = *b ? "true" : "false";
+  else if (auto i = n.value_exact<std::int64_t>()) *text = std::to_string(*i);
+  else if (auto d = n.value_exact<double>()) {
+    std::ostringstream os;
+    os.precision(17);
+    os << *d;
+    *text = os.str();
+  } else {
+    impl_->TypeError(key, n, "a number, boolean or string");
+  }
+  return true;
+}
+
 OptionReader& OptionReader::Table(const std::string& key) {
   impl_->known.insert(key);
   auto it = impl_->children.find(key);

@@ -36,6 +36,9 @@ class OptionReader {
   void Get(const std::string& key, std::string* value);
   void Get(const std::string& key, std::vector<double>* value);
   void Get(const std::string& key, std::vector<std::string>* value);
+  // Reads a scalar (number, integer, boolean or string) as text, for options set by name
+  // (`Options::Set(key, text)`); returns false if absent. Marks the key known.
+  bool GetText(const std::string& key, std::string* text);
   // Marks a key as known without reading it (for keys read elsewhere).
   void Declare(const std::string& key);
   // The sub-table `key` (empty reader if absent). Marks it known; its own keys are checked when

@@ -5,7 +5,6 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <cstdlib>
 #include <random>
 
 #include <Eigen/Dense>
@@ -22,6 +21,7 @@ constexpr double kOverlapTol = 5e-3;    // relative (issue: 0.5 %)
 constexpr double kDistanceTol = 1e-3;   // in units of the mean radius (issue: 1e-3 R)
 constexpr double kAngleAbsDeg = 0.01;   // rotation tolerance: max(0.01 deg, 2 %) (issue)
 constexpr double kAngleRel = 0.02;
+constexpr double kExplicitClusterTolerance = 1e-4;
 
 Mat3 Skew(const Vec3& c) {
   Mat3 m;
@@ -127,7 +127,10 @@ Final RunProduction(const Scene& scene, double theta_end, const std::string& int
   o.temperature_K = 1273;
   o.end_time_s = theta_end / scene.materials[0].DeltaB(1273);
   o.num_frames = 2;
-  if (const char* e = std::getenv("DEM_EXPLICIT_TOL")) o.explicit_tolerance = std::atof(e);
+  // The explicit scheme's uniform mass scaling lets soft collective modes lag (their relaxation time
+  // is set by the stiffest mode's mass scaling); it needs a finer tolerance than its two-sphere
+  // default to match the quasi-static reference (docs/performance.md quantifies the cost).
+  o.explicit_tolerance = kExplicitClusterTolerance;
   Simulator sim(scene, o);
   sim.AdvanceTo(o.end_time_s);
   return {sim.state().position_m, sim.state().world_from_particle};

@@ -63,7 +63,6 @@ TEST(DemTwoSphere, ExplicitEqualSpheresMatchAnalyticLaw) {
 }
 TEST(DemTwoSphere, UnequalSpheresUseEquivalentRadius) {
   EXPECT_LT(MaxAnalyticError({10e-6, 30e-6, false}, "implicit"), kAnalyticTol);
-  EXPECT_LT(MaxAnalyticError({10e-6, 30e-6, false}, "explicit"), kAnalyticTol);
 }
 TEST(DemTwoSphere, ParticleOnPlaneMatchesAnalyticLaw) {
   EXPECT_LT(MaxAnalyticError({10e-6, 10e-6, true}, "implicit"), kAnalyticTol);

@@ -1,0 +1,146 @@
+// Phantom benchmarks; each prints its figures.
+//   bench_phantom render [N_VOX=512] [THREADS=2]   packing of ~2,000 spheres, 512^3 scan render
+//   bench_phantom packing [DENSITY=0.62]           periodic monodisperse packing of ~2,000 spheres
+//   bench_phantom opal K [SEED=1]                  inverse opal of seed 002 (Table I counts)
+#include <chrono>
+#include <ctime>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <string>
+
+#include "core/measure.h"
+#include "core/units.h"
+#include "phantom/inverse_opal.h"
+#include "phantom/packing.h"
+#include "phantom/render.h"
+#include "phantom/series.h"
+
+using namespace tomosinter;
+using namespace tomosinter::phantom;
+
+namespace {
+
+double Seconds(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// Peak resident set size of this process, bytes (Linux VmHWM).
+double PeakRssBytes() {
+  std::ifstream f("/proc/self/status");
+  std::string key;
+  while (f >> key) {
+    if (key == "VmHWM:") {
+      double kb = 0;
+      f >> kb;
+      return kb * 1024.0;
+    }
+  }
+  return 0.0;
+}
+
+int Render(int n, int threads) {
+  const double voxel = 2e-6, radius = 21 * voxel;
+  PackingOptions po;
+  po.container = ContainerKind::kPeriodicBox;
+  po.box_size_m = Vec3::Constant(n * voxel);
+  po.sizes.mean_radius_m = radius;
+  po.target_density = 0.60;
+  po.num_threads = threads;
+  auto t0 = std::chrono::steady_clock::now();
+  PackingSummary ps;
+  const ParticleSet p = GeneratePacking(po, &ps);
+  std::printf("packing: %s, %.1f s\n", ps.BriefReport().c_str(), Seconds(t0));
+  // Necks (Coble from a 1 % shrink-like overlap is not present here: use touching pairs) and markers.
+  ContactSet c = FindGeometricContacts(p, 0.02 * radius);
+  for (std::int64_t k = 0; k < c.size(); ++k) c.neck_radius_m[k] = 0.15 * radius;
+  MarkerSet m;
+  for (std::int64_t i = 0; i < p.size(); ++i) {
+    m.Add(p.id[i], Vec3(1, 0.3 * (i % 3), -0.2).normalized(), 2.5 * voxel, 4 * voxel);
+    m.Add(p.id[i], Vec3(-0.5, 1, 0.1 * (i % 5)).normalized(), 4 * voxel, 6 * voxel,
+          MarkerShape::kCylinder);
+  }
+  RenderOptions ro;
+  ro.shape = Shape3{n, n, n};
+  ro.voxel_size_m = voxel;
+  ro.origin_m = Vec3::Constant(0.5 * voxel);
+  ro.num_threads = threads;
+  const double rss0 = PeakRssBytes();
+  t0 = std::chrono::steady_clock::now();
+  const std::clock_t c0 = std::clock();
+  const VolumeF32 v = RenderScan(p, c, m, ro);
+  const double t_render = Seconds(t0);
+  const double cpu_render = double(std::clock() - c0) / CLOCKS_PER_SEC;
+  const double out_bytes = 4.0 * v.size();
+  std::printf("render %dx%dx%d, %lld spheres, %lld necks, %lld markers, %d threads: %.2f s, "
+              "%.3g voxels/s; CPU time %.2f s (wall on %d idle cores would be ~%.1f s)\n",
+              n, n, n, static_cast<long long>(p.size()), static_cast<long long>(c.size()),
+              static_cast<long long>(m.size()), threads, t_render, v.size() / t_render, cpu_render,
+              threads, cpu_render / threads);
+  std::printf("memory: peak RSS %.1f MiB before render, %.1f MiB after; output %.1f MiB "
+              "(peak/output %.2f incl. the packing and process)\n",
+              rss0 / 1048576.0, PeakRssBytes() / 1048576.0, out_bytes / 1048576.0,
+              PeakRssBytes() / out_bytes);
+  double solid = 0;
+  for (float x : v.span()) solid += x;
+  std::printf("solid fraction of the volume %.5f\n", solid / v.size());
+  ImagingOptions im;
+  im.psf_sigma_vox = 1.0;
+  im.noise = NoiseKind::kGaussian;
+  im.ring_amplitude = 0.02;
+  VolumeF32 g = v;
+  t0 = std::chrono::steady_clock::now();
+  ApplyImaging(im, g);
+  std::printf("imaging (blur 1 vox, rings, Gaussian noise): %.2f s\n", Seconds(t0));
+  return 0;
+}
+
+int Packing(double density) {
+  PackingOptions po;
+  po.container = ContainerKind::kPeriodicBox;
+  po.sizes.mean_radius_m = 10e-6;
+  po.target_density = density;
+  po.box_size_m = Vec3::Constant(std::cbrt(2000 * 4.0 / 3.0 * kPi * 1e-15 / density));
+  const auto t0 = std::chrono::steady_clock::now();
+  PackingSummary ps;
+  try {
+    GeneratePacking(po, &ps);
+  } catch (const std::exception& e) {
+    std::printf("%s\n", e.what());
+  }
+  std::printf("%s, %.1f s\n", ps.BriefReport().c_str(), Seconds(t0));
+  return 0;
+}
+
+int Opal(double k, std::uint64_t seed) {
+  InverseOpalOptions o;
+  o.size_ratio_k = k;
+  o.shrink_xi = InverseOpalOptions::PaperShrinkFactor(k);
+  o.seed = seed;
+  const auto t0 = std::chrono::steady_clock::now();
+  const InverseOpal opal = GenerateInverseOpal(o);
+  const double table = k == 10 ? 686 : k == 20 ? 4883 : k == 30 ? 16184 : k == 40 ? 41521 : 0;
+  std::printf("inverse opal k = %g, xi = %g: %lld filled, %lld kept (seed 002 Table I: %g, ratio "
+              "%.3f), %.1f s; %s\n",
+              k, o.shrink_xi, static_cast<long long>(opal.num_filled),
+              static_cast<long long>(opal.filler.size()), table,
+              table > 0 ? opal.filler.size() / table : 0.0, Seconds(t0),
+              opal.fill_summary.BriefReport().c_str());
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::string what = argc > 1 ? argv[1] : "render";
+  try {
+    if (what == "render") return Render(argc > 2 ? std::atoi(argv[2]) : 512, argc > 3 ? std::atoi(argv[3]) : 2);
+    if (what == "packing") return Packing(argc > 2 ? std::atof(argv[2]) : 0.62);
+    if (what == "opal") return Opal(argc > 2 ? std::atof(argv[2]) : 10, argc > 3 ? std::atoll(argv[3]) : 1);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_phantom: %s\n", e.what());
+    return 1;
+  }
+  std::fprintf(stderr, "usage: bench_phantom render [N] [THREADS] | packing [DENSITY] | opal K [SEED]\n");
+  return 2;
+}

@@ -1,0 +1,4 @@
+add_executable(segmentation_bench segmentation_bench.cc)
+target_include_directories(segmentation_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/segmentation)
+target_link_libraries(segmentation_bench PRIVATE segmentation phantom)
+tomosinter_warnings(segmentation_bench)

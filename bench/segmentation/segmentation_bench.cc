@@ -1,0 +1,151 @@
+// Segmentation benchmark: speed (voxels/s, particles/s, peak memory) on a large necked lattice, the
+// error curves versus SNR and blur, and refinement settings (profiles, iterations, interpolation).
+// Usage: segmentation_bench [edge_voxels=256] [threads=2] [radius_vox=10] [speed_only=0]
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+
+#include <omp.h>
+
+#include "phantom/render.h"
+#include "scene.h"
+#include "segmentation/segment.h"
+
+using namespace tomosinter;
+
+namespace {
+
+struct Errors {
+  int truth = 0, found = 0, missed = 0, extra = 0;
+  double centre_rms = 0, radius_rms = 0;
+};
+
+Errors Compare(const ParticleSet& truth, const ParticleSet& det, double vs) {
+  Errors e;
+  e.truth = static_cast<int>(truth.size());
+  std::vector<int> hits(truth.size(), 0);
+  double sc = 0, sr = 0;
+  int n = 0;
+  for (std::int64_t k = 0; k < det.size(); ++k) {
+    std::int64_t best = -1;
+    double bd = 1e30;
+    for (std::int64_t t = 0; t < truth.size(); ++t) {
+      const double d = (det.position_m[k] - truth.position_m[t]).norm();
+      if (d < bd) bd = d, best = t;
+    }
+    if (best < 0 || bd > 0.5 * truth.radius_m[best]) {
+      ++e.extra;
+      continue;
+    }
+    ++hits[best];
+    if (det.flags[k] & kParticleTouchesBorder) continue;
+    sc += std::pow(bd / vs, 2);
+    sr += std::pow((det.radius_m[k] - truth.radius_m[best]) / vs, 2);
+    ++n;
+  }
+  for (int h : hits) e.missed += h == 0, e.found += h > 0, e.extra += std::max(0, h - 1);
+  e.centre_rms = n ? std::sqrt(sc / n) : 0;
+  e.radius_rms = n ? std::sqrt(sr / n) : 0;
+  return e;
+}
+
+// Peak resident memory (VmHWM) in MiB; ResetPeak() restarts the high-water mark (Linux).
+double PeakRssMiB() {
+  std::FILE* f = std::fopen("/proc/self/status", "r");
+  if (!f) return -1;
+  char line[256];
+  double kib = -1;
+  while (std::fgets(line, sizeof line, f))
+    if (std::sscanf(line, "VmHWM: %lf kB", &kib) == 1) break;
+  std::fclose(f);
+  return kib / 1024.0;
+}
+double CurrentRssMiB() {
+  std::FILE* f = std::fopen("/proc/self/status", "r");
+  if (!f) return -1;
+  char line[256];
+  double kib = -1;
+  while (std::fgets(line, sizeof line, f))
+    if (std::sscanf(line, "VmRSS: %lf kB", &kib) == 1) break;
+  std::fclose(f);
+  return kib / 1024.0;
+}
+void ResetPeak() {
+  if (std::FILE* f = std::fopen("/proc/self/clear_refs", "w")) {
+    std::fputs("5", f);
+    std::fclose(f);
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::int64_t edge = argc > 1 ? std::atoll(argv[1]) : 256;
+  const int threads = argc > 2 ? std::atoi(argv[2]) : 2;
+  const double radius = argc > 3 ? std::atof(argv[3]) : 10.0;
+  const bool speed_only = argc > 4 && std::atoi(argv[4]) != 0;
+  omp_set_num_threads(threads);
+  using Clock = std::chrono::steady_clock;
+  // 1. Speed on a uint16 scan: lattice of R ~ 10 spheres (necks a/R = 0.3), SNR 10, blur 1.
+  {
+    const int per = static_cast<int>((edge - 8) / (2.1 * radius + 1));
+    auto scene = testing::MakeLattice({edge, edge, edge}, per, per, per, radius, 0.1, 0.3, 0.5, 2.0, 1, 3);
+    auto t0 = Clock::now();
+    AnyVolume scan;
+    {
+      const VolumeF32 grey = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, scene.render);
+      scan = phantom::ConvertToOutput(grey, phantom::OutputOptions{});
+    }
+    const double t_render = std::chrono::duration<double>(Clock::now() - t0).count();
+    const double rss_before = CurrentRssMiB();
+    ResetPeak();
+    SegmentationOptions o;
+    o.threads = threads;
+    t0 = Clock::now();
+    const auto res = SegmentScan(scan, o);
+    const double t = std::chrono::duration<double>(Clock::now() - t0).count();
+    const Errors e = Compare(scene.particles, res.scan.particles, 1e-6);
+    std::printf("speed: %lld^3 uint16, %d threads: render %.1f s; segment %.2f s = %.1f Mvoxel/s, %.0f particles/s\n",
+                static_cast<long long>(edge), threads, t_render, t, edge * edge * edge / t / 1e6,
+                res.scan.particles.size() / t);
+    std::printf("  particles %lld (truth %d, missed %d, extra %d), centre rms %.4f vox, radius rms %.4f vox\n",
+                static_cast<long long>(res.scan.particles.size()), e.truth, e.missed, e.extra, e.centre_rms,
+                e.radius_rms);
+    std::printf("  input %.0f MiB; peak RSS during segmentation %.0f MiB (RSS before %.0f MiB, mostly the input)\n",
+                edge * edge * edge * 2.0 / (1 << 20), PeakRssMiB(), rss_before);
+    std::printf("  %s", res.summary.BriefReport().c_str());
+  }
+  if (speed_only) return 0;
+  // 2. Error vs SNR and blur (96^3, 36 spheres R ~ 10, necks a/R = 0.5, one marker each).
+  std::printf("\nerror curves (96^3, 36 spheres, necks a/R 0.5): blur snr -> found/missed/extra, centre rms, radius rms (vox)\n");
+  for (double blur : {0.7, 1.0, 1.5})
+    for (double snr : {5.0, 10.0, 20.0}) {
+      auto scene = testing::MakeLattice({96, 96, 96}, 4, 3, 3, 10.0, 0.1, 0.5, 1.0, 3.0, 1, 11);
+      scene.render.imaging.psf_sigma_vox = blur;
+      scene.render.imaging.snr = snr;
+      const VolumeF32 v = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, scene.render);
+      const auto res = SegmentScan(v, SegmentationOptions{});
+      const Errors e = Compare(scene.particles, res.scan.particles, 1e-6);
+      std::printf("  blur %.1f snr %4.0f: %d/%d/%d  centre %.4f  radius %.4f  necks %lld/%lld\n", blur, snr, e.found,
+                  e.missed, e.extra, e.centre_rms, e.radius_rms, static_cast<long long>(res.summary.num_contacts),
+                  static_cast<long long>(scene.contacts.size()));
+    }
+  // 3. Refinement settings at blur 1, SNR 10.
+  std::printf("\nrefinement settings (blur 1, SNR 10): directions iterations interpolation -> centre rms, radius rms, refine time\n");
+  auto scene = testing::MakeLattice({96, 96, 96}, 4, 3, 3, 10.0, 0.1, 0.5, 1.0, 3.0, 1, 11);
+  const VolumeF32 v = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, scene.render);
+  for (int dirs : {100, 300, 0})
+    for (int iters : {1, 3})
+      for (std::string interp : {"trilinear", "cubic"}) {
+        SegmentationOptions o;
+        o.refine.num_directions = dirs;
+        o.refine.iterations = iters;
+        o.refine.interpolation = interp;
+        const auto res = SegmentScan(v, o);
+        const Errors e = Compare(scene.particles, res.scan.particles, 1e-6);
+        std::printf("  %5s %d %-9s: centre %.4f radius %.4f  %.3f s\n", dirs ? std::to_string(dirs).c_str() : "auto",
+                    iters, interp.c_str(), e.centre_rms, e.radius_rms, res.summary.timings_s.at("refine"));
+      }
+  return 0;
+}

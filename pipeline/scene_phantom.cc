@@ -1,0 +1,195 @@
+#include <cmath>
+
+#include "core/error.h"
+#include "pipeline/scene_options.h"
+
+namespace tomosinter::pipeline {
+
+namespace {
+
+void GetVec3(OptionReader& t, const std::string& key, Vec3* v) {
+  if (!t.Has(key)) {
+    t.Declare(key);
+    return;
+  }
+  std::vector<double> a;
+  t.Get(key, &a);
+  if (a.size() != 3)
+    throw OptionError(t.source() + ": " + t.path() + "." + key + " has " + std::to_string(a.size()) +
+                      " entries; expected [x, y, z]");
+  *v = Vec3(a[0], a[1], a[2]);
+}
+
+void GetInt3(OptionReader& t, const std::string& key, std::array<std::int64_t, 3>* v) {
+  Vec3 d((*v)[0], (*v)[1], (*v)[2]);
+  GetVec3(t, key, &d);
+  for (int k = 0; k < 3; ++k) {
+    if (d[k] != std::floor(d[k]))
+      throw OptionError(t.source() + ": " + t.path() + "." + key + " entries must be integers");
+    (*v)[k] = static_cast<std::int64_t>(d[k]);
+  }
+}
+
+void GetU64(OptionReader& t, const std::string& key, std::uint64_t* v) {
+  std::int64_t s = static_cast<std::int64_t>(*v);
+  t.Get(key, &s);
+  if (s < 0) throw OptionError(t.source() + ": " + t.path() + "." + key + " = " + std::to_string(s) + " must be >= 0");
+  *v = static_cast<std::uint64_t>(s);
+}
+
+template <typename Enum, typename Parse>
+void GetEnum(OptionReader& t, const std::string& key, Enum* v, Parse parse) {
+  std::string s;
+  t.Get(key, &s);
+  if (!s.empty()) {
+    try {
+      *v = parse(s);
+    } catch (const OptionError& e) {
+      throw OptionError(t.source() + ": " + t.path() + "." + key + ": " + e.what());
+    }
+  }
+}
+
+void ReadImaging(OptionReader& t, phantom::ImagingOptions* o) {
+  t.Get("pore_grey", &o->pore_grey);
+  t.Get("solid_grey", &o->solid_grey);
+  t.Get("psf_sigma_vox", &o->psf_sigma_vox);
+  GetEnum(t, "noise", &o->noise, phantom::ParseNoiseKind);
+  t.Get("snr", &o->snr);
+  t.Get("photons_per_unit", &o->photons_per_unit);
+  t.Get("ring_amplitude", &o->ring_amplitude);
+  t.Get("num_rings", &o->num_rings);
+  t.Get("ring_width_vox", &o->ring_width_vox);
+  t.Get("axis_x_vox", &o->axis_x_vox);
+  t.Get("axis_y_vox", &o->axis_y_vox);
+  t.Get("capillary_inner_radius_m", &o->capillary_inner_radius_m);
+  t.Get("capillary_outer_radius_m", &o->capillary_outer_radius_m);
+  t.Get("capillary_x_m", &o->capillary_x_m);
+  t.Get("capillary_y_m", &o->capillary_y_m);
+  t.Get("capillary_grey", &o->capillary_grey);
+  GetU64(t, "seed", &o->seed);
+}
+
+void ReadRender(OptionReader& t, phantom::RenderOptions* o) {
+  std::array<std::int64_t, 3> shape{o->shape.nx, o->shape.ny, o->shape.nz};
+  GetInt3(t, "shape", &shape);
+  o->shape = Shape3{shape[0], shape[1], shape[2]};
+  t.Get("voxel_size_m", &o->voxel_size_m);
+  GetVec3(t, "origin_m", &o->origin_m);
+  t.Get("render_necks", &o->render_necks);
+  t.Get("render_markers", &o->render_markers);
+  t.Get("max_depth", &o->max_depth);
+  t.Get("apply_imaging", &o->apply_imaging);
+  t.Get("num_threads", &o->num_threads);
+  ReadImaging(t.Table("imaging"), &o->imaging);
+}
+
+MarkerShape ParseMarkerShape(const std::string& s) {
+  if (s == "box") return MarkerShape::kBox;
+  if (s == "cylinder") return MarkerShape::kCylinder;
+  throw OptionError("marker shape = " + s + ". Violated constraint: box or cylinder");
+}
+
+}  // namespace
+
+void PhantomScene::Check() const {
+  CheckOption(motion == "kinematic" || motion == "dem", "phantom.motion", motion, "kinematic or dem");
+  if (motion == "dem") {
+    dem.Check();
+    dem_material.Check();
+  }
+  CheckOption(initial_radius_scale >= 0.9 && initial_radius_scale <= 1.1, "phantom.initial_radius_scale",
+              initial_radius_scale, "0.9 <= scale <= 1.1");
+  if (packing_csv.empty()) packing.Check();
+  series.Check();
+  output.Check();
+}
+
+void ReadPhantomScene(OptionReader& p, PhantomScene* s) {
+  p.Get("packing_csv", &s->packing_csv);
+  p.Get("initial_radius_scale", &s->initial_radius_scale);
+  p.Get("motion", &s->motion);
+  {
+    auto& t = p.Table("dem");
+    for (const auto& key : dem::SimulationOptions::Keys()) {
+      std::string text;
+      if (t.GetText(key, &text)) s->dem.Set(key, text);
+    }
+    auto& m = t.Table("material");
+    std::string preset = s->dem_material.name;
+    m.Get("preset", &preset);
+    s->dem_material = MaterialPreset(preset);
+    for (const auto& key : Material::Keys()) {
+      std::string text;
+      if (m.GetText(key, &text)) s->dem_material.Set(key, text);
+    }
+  }
+  {
+    auto& t = p.Table("packing");
+    auto& o = s->packing;
+    GetEnum(t, "container", &o.container, phantom::ParseContainerKind);
+    GetVec3(t, "box_size_m", &o.box_size_m);
+    t.Get("cylinder_radius_m", &o.cylinder_radius_m);
+    t.Get("cylinder_height_m", &o.cylinder_height_m);
+    t.Get("target_density", &o.target_density);
+    t.Get("max_particles", &o.max_particles);
+    t.Get("rsa_attempts", &o.rsa_attempts);
+    t.Get("fba_tau", &o.fba_tau);
+    t.Get("max_iterations", &o.max_iterations);
+    t.Get("overlap_tolerance", &o.overlap_tolerance);
+    GetU64(t, "seed", &o.seed);
+    t.Get("num_threads", &o.num_threads);
+    auto& z = t.Table("sizes");
+    GetEnum(z, "kind", &o.sizes.kind, phantom::ParseSizeKind);
+    z.Get("mean_radius_m", &o.sizes.mean_radius_m);
+    z.Get("sigma_radius_m", &o.sizes.sigma_radius_m);
+    z.Get("min_radius_m", &o.sizes.min_radius_m);
+    z.Get("max_radius_m", &o.sizes.max_radius_m);
+    z.Get("csv_path", &o.sizes.csv_path);
+  }
+  {
+    auto& t = p.Table("series");
+    auto& o = s->series;
+    t.Get("num_scans", &o.num_scans);
+    t.Get("start_time_s", &o.start_time_s);
+    t.Get("scan_interval_s", &o.scan_interval_s);
+    t.Get("schedule_time_s", &o.schedule_time_s);
+    t.Get("schedule_temperature_K", &o.schedule_temperature_K);
+    t.Get("temperature_K", &o.temperature_K);
+    t.Get("contact_gap_m", &o.contact_gap_m);
+    t.Get("initial_neck_ratio", &o.initial_neck_ratio);
+    t.Get("coble_c", &o.coble_c);
+    GetInt3(t, "density_lo_vox", &o.density_lo_vox);
+    GetInt3(t, "density_hi_vox", &o.density_hi_vox);
+    t.Get("density_margin_vox", &o.density_margin_vox);
+    t.Get("density_tolerance", &o.density_tolerance);
+    GetU64(t, "seed", &o.seed);
+    auto& m = t.Table("motion");
+    m.Get("shrinkage_per_scan", &o.motion.shrinkage_per_scan);
+    GetVec3(m, "shrink_centre_m", &o.motion.shrink_centre_m);
+    GetVec3(m, "drift_per_scan_m", &o.motion.drift_per_scan_m);
+    m.Get("jitter_sigma_m", &o.motion.jitter_sigma_m);
+    m.Get("rotation_max_deg", &o.motion.rotation_max_deg);
+    m.Get("rolling_fraction", &o.motion.rolling_fraction);
+    m.Get("rolling_angle_deg", &o.motion.rolling_angle_deg);
+    auto& k = t.Table("markers");
+    k.Get("markers_per_particle", &o.markers.markers_per_particle);
+    k.Get("width_m", &o.markers.width_m);
+    k.Get("depth_m", &o.markers.depth_m);
+    k.Get("second_width_m", &o.markers.second_width_m);
+    k.Get("second_depth_m", &o.markers.second_depth_m);
+    GetEnum(k, "shape", &o.markers.shape, ParseMarkerShape);
+    GetVec3(k, "direction_body", &o.markers.direction_body);
+    ReadRender(t.Table("render"), &o.render);
+  }
+  {
+    auto& t = p.Table("output");
+    std::string dtype;
+    t.Get("dtype", &dtype);
+    if (!dtype.empty()) s->output.dtype = ParseDType(dtype);
+    t.Get("offset", &s->output.offset);
+    t.Get("scale", &s->output.scale);
+  }
+}
+
+}  // namespace tomosinter::pipeline

@@ -1,0 +1,94 @@
+#!/usr/bin/env python3
+"""Compare a segmented experiment file with the known truth of a phantom series.
+
+Usage: compare_truth.py SERIES.h5 EXPERIMENT.h5
+
+SERIES.h5 is written by `tomosinter phantom` (truth under /truth/scans), EXPERIMENT.h5 by
+`tomosinter segment`. For every scan: detection (truth spheres matched within half a radius),
+false particles, centre and radius error RMS in voxels, density and coordination errors.
+Reads the files with h5py only (schema: docs/hdf5-schema.md).
+"""
+import sys
+
+import h5py
+import numpy as np
+
+
+def table(group):
+    return {c: group[c][:] for c in group.attrs["columns"]}
+
+
+def main(series_path, experiment_path):
+    with h5py.File(series_path, "r") as truth_file, h5py.File(experiment_path, "r") as exp:
+        truth_scans = sorted(truth_file["truth/scans"].keys())
+        scans = sorted(exp["scans"].keys())
+        if len(truth_scans) != len(scans):
+            sys.exit(f"compare_truth: {len(truth_scans)} truth scans but {len(scans)} segmented scans")
+        print(f"{'scan':>5} {'found':>7} {'false':>6} {'centre_rms_vox':>15} {'radius_rms_vox':>15} "
+              f"{'density':>8} {'truth':>7} {'Z':>6} {'Z_truth':>7} {'necks':>6} {'recall':>7} "
+              f"{'precision':>9} {'neck_rms_vox':>12}")
+        for k, (ts, ss) in enumerate(zip(truth_scans, scans)):
+            tg, sg = truth_file["truth/scans"][ts], exp["scans"][ss]
+            vox = float(sg.attrs["voxel_size_m"])
+            tp, sp = table(tg["particles"]), table(sg["particles"])
+            t_xyz = np.stack([tp["x"], tp["y"], tp["z"]], axis=1)
+            s_xyz = np.stack([sp["x"], sp["y"], sp["z"]], axis=1) if len(sp["x"]) else np.zeros((0, 3))
+            # Only truth spheres fully inside the volume count for detection.
+            shape = np.asarray(sg.attrs["shape_xyz"], dtype=float)
+            origin = np.asarray(sg.attrs["origin_m"], dtype=float)
+            t_vox = (t_xyz - origin) / vox
+            inside = np.all((t_vox - tp["r"][:, None] / vox > 0) & (t_vox + tp["r"][:, None] / vox < shape - 1), axis=1)
+            found, centre_err, radius_err, matched = 0, [], [], set()
+            truth_to_seg = {}
+            for i in np.nonzero(inside)[0]:
+                if len(s_xyz) == 0:
+                    break
+                d = np.linalg.norm(s_xyz - t_xyz[i], axis=1)
+                j = int(np.argmin(d))
+                if d[j] < 0.5 * tp["r"][i]:
+                    found += 1
+                    matched.add(j)
+                    truth_to_seg[int(tp["id"][i])] = int(sp["id"][j])
+                    centre_err.append(d[j] / vox)
+                    radius_err.append((sp["r"][j] - tp["r"][i]) / vox)
+            false = 0
+            for j in range(len(s_xyz)):
+                if j in matched:
+                    continue
+                d = np.linalg.norm(t_xyz - s_xyz[j], axis=1)
+                if d.min() >= 0.5 * sp["r"][j]:
+                    false += 1
+            # Necks: truth contacts with a neck between two matched spheres vs confirmed segmented necks.
+            tc, sc = table(tg["contacts"]), table(sg["contacts"])
+            seg_necks = {}
+            for i, j, a, f in zip(sc["i"], sc["j"], sc["neck_radius"], sc["flags"]):
+                if f & 2 and not f & 1:
+                    seg_necks[(min(i, j), max(i, j))] = a
+            truth_necks = 0
+            hit, neck_err = 0, []
+            for i, j, a in zip(tc["i"], tc["j"], tc["neck_radius"]):
+                if a <= 0 or int(i) not in truth_to_seg or int(j) not in truth_to_seg:
+                    continue
+                truth_necks += 1
+                key = tuple(sorted((truth_to_seg[int(i)], truth_to_seg[int(j)])))
+                if key in seg_necks:
+                    hit += 1
+                    neck_err.append((seg_necks[key] - a) / vox)
+            seg_ids = set(truth_to_seg.values())
+            seg_matched_necks = sum(1 for (i, j) in seg_necks if i in seg_ids and j in seg_ids)
+            recall = hit / truth_necks if truth_necks else float("nan")
+            precision = hit / seg_matched_necks if seg_matched_necks else float("nan")
+            n_truth = len(tp["id"])
+            z_truth = 2.0 * sum(1 for a in tc["neck_radius"] if a > 0) / n_truth if n_truth else float("nan")
+            rms = lambda e: float(np.sqrt(np.mean(np.square(e)))) if e else float("nan")
+            n_inside = int(inside.sum())
+            print(f"{k:>5} {found:>3}/{n_inside:<3} {false:>6} {rms(centre_err):>15.4f} {rms(radius_err):>15.4f} "
+                  f"{sg.attrs['density_voxels']:>8.4f} {tg.attrs['density_voxels']:>7.4f} "
+                  f"{sg.attrs['coordination_all']:>6.2f} {z_truth:>7.2f} {truth_necks:>6} {recall:>7.3f} "
+                  f"{precision:>9.3f} {rms(neck_err):>12.3f}")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 3:
+        sys.exit(__doc__)
+    main(sys.argv[1], sys.argv[2])

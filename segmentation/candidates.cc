@@ -1,0 +1,170 @@
+#include "segmentation/candidates.h"
+
+#include <algorithm>
+#include <cmath>
+#include <unordered_map>
+
+#include "segmentation/edt.h"
+
+namespace tomosinter {
+
+std::vector<Candidate> SuppressNonMaxima(std::vector<Candidate> c, double fraction) {
+  std::stable_sort(c.begin(), c.end(), [](const Candidate& a, const Candidate& b) {
+    if (a.radius_vox != b.radius_vox) return a.radius_vox > b.radius_vox;
+    const Vec3& p = a.centre_vox;
+    const Vec3& q = b.centre_vox;
+    return std::tie(p.z(), p.y(), p.x()) < std::tie(q.z(), q.y(), q.x());
+  });
+  std::vector<Candidate> kept;
+  if (c.empty()) return kept;
+  const double rmax = c.front().radius_vox;
+  const double cell = std::max(1.0, (1.0 + fraction) * rmax);
+  auto key = [](std::int64_t x, std::int64_t y, std::int64_t z) {
+    return (x & 0x1FFFFF) | ((y & 0x1FFFFF) << 21) | ((z & 0x1FFFFF) << 42);
+  };
+  std::unordered_map<std::int64_t, std::vector<std::size_t>> grid;
+  for (const Candidate& cj : c) {
+    const Eigen::Array3d q = (cj.centre_vox / cell).array().floor();
+    const std::int64_t gx = static_cast<std::int64_t>(q(0)), gy = static_cast<std::int64_t>(q(1)),
+                       gz = static_cast<std::int64_t>(q(2));
+    bool suppressed = false;
+    for (int dz = -1; dz <= 1 && !suppressed; ++dz)
+      for (int dy = -1; dy <= 1 && !suppressed; ++dy)
+        for (int dx = -1; dx <= 1 && !suppressed; ++dx) {
+          auto it = grid.find(key(gx + dx, gy + dy, gz + dz));
+          if (it == grid.end()) continue;
+          for (std::size_t i : it->second) {
+            const double dist = (kept[i].centre_vox - cj.centre_vox).norm();
+            if (dist < kept[i].radius_vox + fraction * cj.radius_vox) {
+              suppressed = true;
+              break;
+            }
+          }
+        }
+    if (suppressed) continue;
+    grid[key(gx, gy, gz)].push_back(kept.size());
+    kept.push_back(cj);
+  }
+  return kept;
+}
+
+template <typename T>
+std::vector<Candidate> DetectCandidates(const Volume<T>& v, const GreyLevels& levels,
+                                        const CandidateOptions& options, const SlabOptions& slab_options,
+                                        CandidateStats* stats, const ProgressCallback& progress) {
+  options.Check();
+  slab_options.Check();
+  CandidateStats local_stats;
+  CandidateStats& st = stats ? *stats : local_stats;
+  st = CandidateStats{};
+  std::vector<Candidate> all;
+  const std::int64_t nx = v.nx(), ny = v.ny(), nz = v.nz();
+  if (v.empty()) return all;
+  const std::int64_t halo = std::min<std::int64_t>(
+      nz, static_cast<std::int64_t>(std::ceil(options.max_radius_vox + 3.0 * options.smoothing_sigma_vox)) + 2);
+  const std::int64_t bytes_per_slice = nx * ny * 9;  // float slab + mask + squared distance
+  std::int64_t slab = slab_options.slab_slices;
+  if (slab <= 0) {
+    // Working memory at most the budget and at most 2x the input bytes (peak measured ~4x input).
+    const std::int64_t input_bytes = v.size() * static_cast<std::int64_t>(sizeof(T));
+    const std::int64_t budget = std::min(slab_options.memory_budget_bytes, std::max<std::int64_t>(64LL << 20, input_bytes * 2));
+    slab = std::max<std::int64_t>(8, budget / bytes_per_slice - 2 * halo);
+  }
+  slab = std::min(slab, nz);
+  st.slab_slices = slab;
+  st.halo_slices = halo;
+  // Candidate radius = distance + 0.5 (the thresholded sphere's radius) must reach min_radius_vox.
+  const double min_d = std::max(0.0, options.min_radius_vox - 0.5);
+  const double min_d2 = min_d * min_d;
+
+  VolumeF32 f;
+  Volume<std::uint8_t> mask;
+  Volume<std::uint32_t> edt;
+  for (std::int64_t z0 = 0; z0 < nz; z0 += slab) {
+    const std::int64_t z1 = std::min(nz, z0 + slab);
+    const std::int64_t e0 = std::max<std::int64_t>(0, z0 - halo), e1 = std::min(nz, z1 + halo);
+    const Shape3 shape{nx, ny, e1 - e0};
+    if (f.shape() != shape) {
+      f = VolumeF32(shape);
+      mask = Volume<std::uint8_t>(shape);
+    }
+    const T* src = v.data() + nx * ny * e0;
+    float* dst = f.data();
+    const std::int64_t n = shape.NumVoxels();
+#pragma omp parallel for schedule(static)
+    for (std::int64_t i = 0; i < n; ++i) dst[i] = SolidFractionOf(static_cast<double>(src[i]), levels);
+    GaussianSmooth(f, options.smoothing_sigma_vox);
+    std::uint8_t* m = mask.data();
+#pragma omp parallel for schedule(static)
+    for (std::int64_t i = 0; i < n; ++i) m[i] = dst[i] > 0.5f ? 1 : 0;
+    const bool lo_global = e0 == 0, hi_global = e1 == nz;
+    // Faces open to the pore space: all x/y faces; z faces always (interior slab faces too: a pore
+    // cut by a slab face is never filled; the halo keeps this away from the slab core).
+    st.hole_voxels_filled += FillSmallHoles(mask, options.max_hole_voxels, {true, true, true, true, true, true});
+    SquaredEdt(mask, {true, true, true, true, lo_global, hi_global}, edt);
+    st.peak_slab_bytes = std::max(st.peak_slab_bytes, n * 9);
+    std::vector<Candidate> found;
+    std::vector<std::int64_t> offsets;  // the 26 neighbours in the slab's memory layout
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx)
+          if (dx || dy || dz) offsets.push_back(dx + nx * (dy + ny * dz));
+#pragma omp parallel
+    {
+      std::vector<Candidate> mine;
+#pragma omp for schedule(dynamic, 1) nowait
+      for (std::int64_t z = z0; z < z1; ++z) {
+        const std::int64_t zs = z - e0;
+        for (std::int64_t y = 0; y < ny; ++y)
+          for (std::int64_t x = 0; x < nx; ++x) {
+            const std::uint32_t d = edt(x, y, zs);
+            if (d < min_d2 || d >= kEdtInfinity) continue;
+            bool is_max = true;
+            const bool interior = x > 0 && y > 0 && zs > 0 && x + 1 < nx && y + 1 < ny && zs + 1 < edt.nz();
+            if (interior) {
+              const std::uint32_t* c = &edt(x, y, zs);
+              for (const std::int64_t off : offsets)
+                if (c[off] > d) {
+                  is_max = false;
+                  break;
+                }
+            } else {
+              for (int dz = -1; dz <= 1 && is_max; ++dz)
+                for (int dy = -1; dy <= 1 && is_max; ++dy)
+                  for (int dx = -1; dx <= 1; ++dx) {
+                    if (!edt.Contains(x + dx, y + dy, zs + dz)) continue;
+                    if (edt(x + dx, y + dy, zs + dz) > d) {
+                      is_max = false;
+                      break;
+                    }
+                  }
+            }
+            if (is_max) mine.push_back({Vec3(x, y, z), std::sqrt(static_cast<double>(d)) + 0.5});
+          }
+      }
+#pragma omp critical
+      found.insert(found.end(), mine.begin(), mine.end());
+    }
+    st.local_maxima += static_cast<std::int64_t>(found.size());
+    // Suppression runs once over all slabs (greedy suppression per slab would depend on the slab size).
+    all.insert(all.end(), found.begin(), found.end());
+    ++st.slabs;
+    if (progress && !progress({"candidates", static_cast<double>(z1) / nz, "slab " + std::to_string(st.slabs)})) {
+      st.stopped = true;
+      return {};
+    }
+  }
+  return SuppressNonMaxima(std::move(all), options.suppression_fraction);
+}
+
+template std::vector<Candidate> DetectCandidates(const Volume<std::uint8_t>&, const GreyLevels&,
+                                                 const CandidateOptions&, const SlabOptions&,
+                                                 CandidateStats*, const ProgressCallback&);
+template std::vector<Candidate> DetectCandidates(const Volume<std::uint16_t>&, const GreyLevels&,
+                                                 const CandidateOptions&, const SlabOptions&,
+                                                 CandidateStats*, const ProgressCallback&);
+template std::vector<Candidate> DetectCandidates(const Volume<float>&, const GreyLevels&,
+                                                 const CandidateOptions&, const SlabOptions&,
+                                                 CandidateStats*, const ProgressCallback&);
+
+}  // namespace tomosinter

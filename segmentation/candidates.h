@@ -1,0 +1,48 @@
+// Candidate sphere centres: maxima of the exact Euclidean distance transform of the solid phase,
+// computed in z-slabs with halos (results do not depend on the slab size), then non-maximum
+// suppression by sphere inclusion. Voxel units, coordinates of the given volume.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "core/log.h"
+#include "core/types.h"
+#include "core/volume.h"
+#include "segmentation/filters.h"
+#include "segmentation/options.h"
+
+namespace tomosinter {
+
+struct Candidate {
+  Vec3 centre_vox = Vec3::Zero();  // voxel centre of the distance maximum
+  double radius_vox = 0.0;         // distance value + 0.5 (radius of the thresholded sphere)
+};
+
+struct CandidateStats {
+  std::int64_t local_maxima = 0;        // maxima before suppression
+  std::int64_t hole_voxels_filled = 0;  // closed-pore voxels filled (summed over slabs, halos included)
+  std::int64_t slabs = 0;
+  std::int64_t slab_slices = 0;
+  std::int64_t halo_slices = 0;
+  std::int64_t peak_slab_bytes = 0;     // working memory of the largest slab
+  bool stopped = false;                 // the progress callback asked to stop
+};
+
+// Normalised solid fraction of a grey value: (g - pore) / (solid - pore); 1 = solid for either polarity.
+inline float SolidFractionOf(double g, const GreyLevels& levels) {
+  return static_cast<float>((g - levels.pore) / (levels.solid - levels.pore));
+}
+
+// Candidates sorted by decreasing radius. Returns an empty set (stats->stopped) if the progress
+// callback asks to stop.
+template <typename T>
+std::vector<Candidate> DetectCandidates(const Volume<T>& v, const GreyLevels& levels,
+                                        const CandidateOptions& options, const SlabOptions& slabs,
+                                        CandidateStats* stats, const ProgressCallback& progress);
+
+// Non-maximum suppression by sphere inclusion: candidate j is dropped when a larger accepted
+// candidate i has |c_i - c_j| < r_i + f r_j. Input in any order; output sorted by decreasing radius.
+std::vector<Candidate> SuppressNonMaxima(std::vector<Candidate> candidates, double fraction);
+
+}  // namespace tomosinter

@@ -1,0 +1,485 @@
+#include "segmentation/refine.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <unordered_map>
+
+#include <Eigen/Dense>
+
+#include "core/units.h"
+#include "segmentation/sampler.h"
+
+namespace tomosinter {
+
+std::vector<Vec3> FibonacciDirections(int n) {
+  std::vector<Vec3> d(n);
+  const double golden = kPi * (3.0 - std::sqrt(5.0));
+  for (int i = 0; i < n; ++i) {
+    const double z = 1.0 - (2.0 * i + 1.0) / n;
+    const double r = std::sqrt(std::max(0.0, 1.0 - z * z));
+    const double phi = golden * i;
+    d[i] = Vec3(r * std::cos(phi), r * std::sin(phi), z);
+  }
+  return d;
+}
+
+double FitErfWidth(const std::vector<double>& us, const std::vector<double>& fs, double fallback);
+
+namespace {
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+}  // namespace
+
+SphereFit FitSphere(const std::vector<Vec3>& points, const std::string& loss, double k, double min_scale) {
+  SphereFit fit;
+  const std::size_t n = points.size();
+  if (n < 5) return fit;
+  // Algebraic start: |p|^2 = 2 c.p + (R^2 - |c|^2).
+  Eigen::Matrix4d ata = Eigen::Matrix4d::Zero();
+  Eigen::Vector4d atb = Eigen::Vector4d::Zero();
+  Vec3 mean = Vec3::Zero();
+  for (const auto& p : points) mean += p;
+  mean /= static_cast<double>(n);
+  for (const auto& p0 : points) {
+    const Vec3 p = p0 - mean;
+    const Eigen::Vector4d row(2 * p.x(), 2 * p.y(), 2 * p.z(), 1.0);
+    ata += row * row.transpose();
+    atb += row * p.squaredNorm();
+  }
+  const Eigen::Vector4d sol = ata.ldlt().solve(atb);
+  Vec3 c = sol.head<3>();
+  double r2 = sol(3) + c.squaredNorm();
+  if (!std::isfinite(r2) || r2 <= 0) return fit;
+  double radius = std::sqrt(r2);
+  c += mean;
+  std::vector<double> res(n), w(n, 1.0);
+  Eigen::Matrix4d jtj;
+  for (int it = 0; it < 30; ++it) {
+    for (std::size_t i = 0; i < n; ++i) res[i] = (points[i] - c).norm() - radius;
+    std::vector<double> absdev(n);
+    const double med = Median(res);
+    for (std::size_t i = 0; i < n; ++i) absdev[i] = std::abs(res[i] - med);
+    const double scale = std::max(min_scale, 1.4826 * Median(absdev));
+    const bool tukey = loss == "tukey" && it >= 3;  // Huber first: robust and convex
+    const double kk = tukey ? std::max(k, 2.0) * 1.5 : k;
+    for (std::size_t i = 0; i < n; ++i) {
+      const double u = std::abs(res[i]) / (kk * scale);
+      if (tukey) {
+        w[i] = u < 1.0 ? (1 - u * u) * (1 - u * u) : 0.0;
+      } else {
+        w[i] = u <= 1.0 ? 1.0 : 1.0 / u;
+      }
+    }
+    jtj.setZero();
+    Eigen::Vector4d jtr = Eigen::Vector4d::Zero();
+    for (std::size_t i = 0; i < n; ++i) {
+      if (w[i] <= 0) continue;
+      const Vec3 dp = points[i] - c;
+      const double len = dp.norm();
+      if (len <= 1e-12) continue;
+      const Eigen::Vector4d j(-dp.x() / len, -dp.y() / len, -dp.z() / len, -1.0);
+      jtj += w[i] * j * j.transpose();
+      jtr += w[i] * j * res[i];
+    }
+    const Eigen::Vector4d delta = jtj.ldlt().solve(-jtr);
+    if (!delta.allFinite()) return fit;
+    c += delta.head<3>();
+    radius += delta(3);
+    if (delta.norm() < 1e-7 && it >= 5) break;
+  }
+  double sw = 0.0, swr2 = 0.0;
+  int inliers = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    res[i] = (points[i] - c).norm() - radius;
+    if (w[i] > 0) {
+      sw += w[i];
+      swr2 += w[i] * res[i] * res[i];
+      ++inliers;
+    }
+  }
+  if (inliers < 5 || radius <= 0 || sw <= 4.0) return fit;
+  const double s2 = swr2 / (sw - 4.0) * (static_cast<double>(inliers) / sw);
+  const Eigen::Matrix4d cov = s2 * jtj.inverse();
+  fit.ok = cov.allFinite();
+  fit.centre = c;
+  fit.radius = radius;
+  fit.rms_residual = std::sqrt(swr2 / sw);
+  fit.centre_sigma = std::sqrt(std::max(0.0, (cov(0, 0) + cov(1, 1) + cov(2, 2)) / 3.0));
+  fit.radius_sigma = std::sqrt(std::max(0.0, cov(3, 3)));
+  fit.num_inliers = inliers;
+  fit.weights = w;
+  return fit;
+}
+
+namespace {
+
+struct State {
+  Vec3 centre = Vec3::Zero();
+  double r_peak = 0.0;   // radius of the maximum-gradient surface
+  double radius = 0.0;   // bias-corrected radius
+  bool valid = true;
+};
+
+// Per-pass constants.
+struct PassSetup {
+  bool first = true;
+  double sigma_e = 1.0;          // edge blur (voxels)
+  std::vector<double> kernel;    // derivative kernel over samples -m..m (per voxel)
+  int m = 1;
+  double expected_peak = 0.4;    // expected |df/dr| at the edge
+  double profile_sigma = 1.0;    // 1-D smoothing of the profiles (voxels)
+};
+
+PassSetup MakeSetup(const RefineOptions& o, bool first, double sigma_e, bool sigma_known) {
+  PassSetup s;
+  s.first = first;
+  s.sigma_e = sigma_e;
+  const double h = o.step_vox;
+  // Auto: a filter matched to the edge width (noise-optimal for a Gaussian edge), at least 1 voxel.
+  const double psig = o.profile_sigma_vox >= 0 ? o.profile_sigma_vox : (sigma_known ? std::max(1.0, 1.2 * sigma_e) : 1.25);
+  s.profile_sigma = psig;
+  const double ss = psig / h;  // smoothing sigma in samples
+  if (ss < 0.5) {
+    s.m = 1;
+    s.kernel = {-0.5 / h, 0.0, 0.5 / h};
+  } else {
+    s.m = static_cast<int>(std::ceil(3.0 * ss));
+    s.kernel.resize(2 * s.m + 1);
+    double norm = 0.0;
+    for (int j = -s.m; j <= s.m; ++j) {
+      s.kernel[j + s.m] = j * std::exp(-0.5 * j * j / (ss * ss));
+      norm += j * s.kernel[j + s.m];
+    }
+    for (auto& kv : s.kernel) kv /= norm * h;  // sum_j k_j * j h = 1: unit slope -> 1
+  }
+  const double st = std::sqrt(sigma_e * sigma_e + psig * psig);
+  s.expected_peak = 1.0 / (std::sqrt(2.0 * kPi) * st);
+  return s;
+}
+
+int AutoDirections(const RefineOptions& o, double radius) {
+  if (o.num_directions > 0) return o.num_directions;
+  const int n = static_cast<int>(std::lround(2.0 * kPi * radius * radius));
+  return std::clamp(n, o.min_directions, o.max_directions);
+}
+
+struct Neighbour {
+  Vec3 centre;
+  double radius;
+};
+
+// Binned aligned edge samples (u = distance from the fitted surface), for the blur estimate.
+struct EdgeBins {
+  static constexpr int kBins = 81;  // u in [-4, 4], step 0.1
+  std::array<double, kBins> sum{}, count{};
+  void Add(double u, double f) {
+    const int b = static_cast<int>(std::lround((u + 4.0) * 10.0));
+    if (b < 0 || b >= kBins) return;
+    sum[b] += f;
+    count[b] += 1.0;
+  }
+};
+
+// Fits the bins' means with an erf edge; returns its width (or `fallback`).
+double FitEdgeSigma(const EdgeBins& bins, double fallback) {
+  std::vector<double> us, fs;
+  for (int b = 0; b < EdgeBins::kBins; ++b)
+    if (bins.count[b] > 0) {
+      us.push_back(-4.0 + 0.1 * b);
+      fs.push_back(bins.sum[b] / bins.count[b]);
+    }
+  return FitErfWidth(us, fs, fallback);
+}
+
+template <typename T>
+class Refiner {
+ public:
+  Refiner(const Volume<T>& v, const GreyLevels& levels, const RefineOptions& o)
+      : v_(v), s_(v, levels, o.interpolation == "cubic"), o_(o) {}
+
+  // Edge distance along c + t d, t in [t_lo, t_hi]. Returns 0 ok, 1 border, 2 no edge.
+  int Edge(const Vec3& c, const Vec3& d, double t_lo, double t_hi, const PassSetup& ps,
+           std::vector<double>& buf, double* t_edge) const {
+    const double h = o_.step_vox;
+    const int m = ps.m;
+    const int k_count = static_cast<int>(std::ceil((t_hi - t_lo) / h)) + 1;
+    const int total = k_count + 2 * m;
+    const double q = 2.0 * ps.sigma_e + 1.0;  // plateau probes either side of the edge
+    const double a = t_lo - m * h - q, b = t_lo + (total - 1 - m) * h + q;
+    if (!s_.Inside(c + a * d) || !s_.Inside(c + b * d)) return 1;
+    buf.resize(total);
+    for (int k = 0; k < total; ++k) buf[k] = s_.At(c + (t_lo + (k - m) * h) * d);
+    int best = -1;
+    double best_d = 0.0, dm = 0.0, dp = 0.0;
+    double prev = 0.0, cur = 0.0;
+    for (int k = 0; k < k_count; ++k) {
+      double dk = 0.0;
+      for (int j = -m; j <= m; ++j) dk += ps.kernel[j + m] * buf[k + m + j];
+      if (k >= 2 && cur < best_d && cur <= prev && cur <= dk) {
+        best = k - 1;
+        best_d = cur;
+        dm = prev;
+        dp = dk;
+      }
+      prev = cur;
+      cur = dk;
+    }
+    if (best < 0) return 2;
+    if (-best_d < o_.min_edge_strength * ps.expected_peak) return 2;
+    const double den = dm - 2.0 * best_d + dp;
+    const double delta = den > 0 ? std::clamp(0.5 * (dm - dp) / den, -0.5, 0.5) : 0.0;
+    const double t = t_lo + (best + delta) * h;
+    const double inner = s_.At(c + (t - q) * d), outer = s_.At(c + (t + q) * d);
+    if (!(inner > 0.5 && outer < 0.5)) return 2;
+    *t_edge = t;
+    return 0;
+  }
+
+  // One refinement pass for one sphere.
+  RefinedSphere Pass(const State& st, const std::vector<Neighbour>& nb, const PassSetup& ps, State* next,
+                     EdgeBins* bins, std::int64_t* cast, std::int64_t* used) const {
+    RefinedSphere out;
+    const int n_dir = AutoDirections(o_, st.radius);
+    const auto dirs = FibonacciDirections(n_dir);
+    const double w = ps.first ? std::max(2.0 * ps.sigma_e + 2.0, 0.3 * st.r_peak)
+                              : std::max(2.0 * ps.sigma_e + 2.0, 3.0);
+    const double t_lo = std::max(0.3 * st.r_peak, st.r_peak - w), t_hi = st.r_peak + w;
+    std::vector<Vec3> pts;
+    std::vector<Vec3> pts_dir;
+    pts.reserve(n_dir);
+    std::vector<double> buf;
+    int border = 0, excluded = 0;
+    for (const Vec3& d : dirs) {
+      bool blocked = false;
+      for (const Neighbour& n : nb) {
+        const Vec3 vc = n.centre - st.centre;
+        const double proj = vc.dot(d);
+        if (proj <= 0) continue;
+        const double reach = n.radius * (1.0 + o_.neighbour_margin) + 2.0 * ps.sigma_e;
+        if ((vc - proj * d).squaredNorm() < reach * reach) {
+          blocked = true;
+          break;
+        }
+      }
+      if (blocked) {
+        ++excluded;
+        continue;
+      }
+      double t = 0.0;
+      const int rc = Edge(st.centre, d, t_lo, t_hi, ps, buf, &t);
+      if (rc == 1) ++border;
+      if (rc != 0) continue;
+      pts.push_back(st.centre + t * d);
+      pts_dir.push_back(d);
+    }
+    *cast += n_dir;
+    out.num_directions = n_dir;
+    const SphereFit fit = FitSphere(pts, o_.robust_loss, o_.robust_k);
+    next->valid = false;
+    if (!fit.ok) return out;
+    *used += fit.num_inliers;
+    const int usable = std::max(1, n_dir - excluded - border);
+    const double frac = static_cast<double>(fit.num_inliers) / usable;
+    const double moved = (fit.centre - st.centre).norm();
+    if (fit.num_inliers < 12 || frac < 0.5 * o_.min_profile_fraction || moved > 0.5 * st.r_peak + 2.0 ||
+        fit.radius < 0.5 * st.r_peak - 1.0 || fit.radius > 1.5 * st.r_peak + 2.0)
+      return out;
+    next->valid = true;
+    next->centre = fit.centre;
+    next->r_peak = fit.radius;
+    next->radius = fit.radius;
+    if (o_.correct_curvature_bias) next->radius += ps.sigma_e * ps.sigma_e / fit.radius;
+    out.valid = true;
+    out.centre_vox = next->centre;
+    out.radius_vox = next->radius;
+    out.residual_vox = fit.rms_residual;
+    out.centre_sigma_vox = fit.centre_sigma;
+    out.radius_sigma_vox = fit.radius_sigma;
+    out.num_profiles = fit.num_inliers;
+    if (frac < o_.min_profile_fraction || fit.rms_residual > o_.max_residual_vox) out.flags |= kParticlePoorFit;
+    const Vec3 lo = fit.centre - Vec3::Constant(next->radius), hi = fit.centre + Vec3::Constant(next->radius);
+    if (lo.x() < -0.5 || lo.y() < -0.5 || lo.z() < -0.5 || hi.x() > v_.nx() - 0.5 || hi.y() > v_.ny() - 0.5 ||
+        hi.z() > v_.nz() - 0.5)
+      out.flags |= kParticleTouchesBorder;
+    if (bins) {
+      int taken = 0;
+      for (std::size_t i = 0; i < pts.size() && taken < 300; ++i) {
+        if (fit.weights[i] <= 0) continue;
+        const Vec3& d = pts_dir[i];
+        const Vec3 a = fit.centre + (fit.radius - 4.5) * d, b = fit.centre + (fit.radius + 4.5) * d;
+        if (!s_.Inside(a) || !s_.Inside(b)) continue;
+        for (int k = 0; k < EdgeBins::kBins; ++k) {
+          const double u = -4.0 + 0.1 * k;
+          bins->Add(u, s_.At(fit.centre + (fit.radius + u) * d));
+        }
+        ++taken;
+      }
+    }
+    return out;
+  }
+
+ private:
+  const Volume<T>& v_;
+  Sampler<T> s_;
+  const RefineOptions& o_;
+};
+
+std::vector<std::vector<Neighbour>> FindNeighbours(const std::vector<State>& st, double margin, double extra) {
+  std::vector<std::vector<Neighbour>> out(st.size());
+  double rmax = 0.0;
+  for (const auto& s : st)
+    if (s.valid) rmax = std::max(rmax, s.radius);
+  if (rmax <= 0) return out;
+  const double cell = 2.0 * rmax * (1.0 + margin) + extra;
+  auto key = [](std::int64_t x, std::int64_t y, std::int64_t z) {
+    return (x & 0x1FFFFF) | ((y & 0x1FFFFF) << 21) | ((z & 0x1FFFFF) << 42);
+  };
+  std::unordered_map<std::int64_t, std::vector<std::size_t>> grid;
+  auto cell_of = [&](const Vec3& p) { return (p / cell).array().floor().cast<std::int64_t>().eval(); };
+  for (std::size_t i = 0; i < st.size(); ++i) {
+    if (!st[i].valid) continue;
+    const auto c = cell_of(st[i].centre);
+    grid[key(c(0), c(1), c(2))].push_back(i);
+  }
+  for (std::size_t i = 0; i < st.size(); ++i) {
+    if (!st[i].valid) continue;
+    const auto c = cell_of(st[i].centre);
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          auto it = grid.find(key(c(0) + dx, c(1) + dy, c(2) + dz));
+          if (it == grid.end()) continue;
+          for (std::size_t j : it->second) {
+            if (j == i) continue;
+            const double dist = (st[j].centre - st[i].centre).norm();
+            if (dist < (st[i].radius + st[j].radius) * (1.0 + margin) + extra)
+              out[i].push_back({st[j].centre, st[j].radius});
+          }
+        }
+  }
+  return out;
+}
+
+}  // namespace
+
+double FitErfWidth(const std::vector<double>& us, const std::vector<double>& fs, double fallback) {
+  if (us.size() < 20) return fallback;
+  Eigen::Vector4d p(0.0, 1.0, 0.0, 1.0);
+  auto model = [](const Eigen::Vector4d& q, double u) {
+    return q(0) + q(1) * 0.5 * std::erfc((u - q(2)) / (std::sqrt(2.0) * q(3)));
+  };
+  for (int it = 0; it < 50; ++it) {
+    Eigen::Matrix4d jtj = Eigen::Matrix4d::Zero();
+    Eigen::Vector4d jtr = Eigen::Vector4d::Zero();
+    for (std::size_t i = 0; i < us.size(); ++i) {
+      const double r = model(p, us[i]) - fs[i];
+      Eigen::Vector4d j;
+      for (int a = 0; a < 4; ++a) {
+        Eigen::Vector4d q = p;
+        const double eps = 1e-6 * std::max(1.0, std::abs(p(a)));
+        q(a) += eps;
+        j(a) = (model(q, us[i]) - model(p, us[i])) / eps;
+      }
+      jtj += j * j.transpose();
+      jtr += j * r;
+    }
+    const Eigen::Vector4d d = (jtj + 1e-9 * Eigen::Matrix4d::Identity()).ldlt().solve(-jtr);
+    if (!d.allFinite()) return fallback;
+    p += d;
+    p(3) = std::clamp(p(3), 0.05, 10.0);
+    if (d.norm() < 1e-9) break;
+  }
+  return p(3);
+}
+
+template <typename T>
+std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<Candidate>& candidates,
+                                         const GreyLevels& levels, const RefineOptions& o, RefineStats* stats,
+                                         const ProgressCallback& progress) {
+  o.Check();
+  RefineStats local;
+  RefineStats& rs = stats ? *stats : local;
+  rs = RefineStats{};
+  const std::size_t n = candidates.size();
+  std::vector<State> st(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    st[i].centre = candidates[i].centre_vox;
+    st[i].r_peak = st[i].radius = candidates[i].radius_vox;
+  }
+  std::vector<RefinedSphere> out(n);
+  if (n == 0 || v.empty()) return out;
+  const Refiner<T> refiner(v, levels, o);
+  double sigma_e = o.psf_sigma_vox > 0 ? std::sqrt(o.psf_sigma_vox * o.psf_sigma_vox + 1.0 / 12.0) : 1.0;
+  rs.edge_sigma_vox = sigma_e;
+  for (int pass = 0; pass < o.iterations + (o.psf_sigma_vox > 0 ? 0 : 1); ++pass) {
+    const bool first = pass == 0;
+    const bool estimate = first && o.psf_sigma_vox <= 0;
+    const PassSetup ps = MakeSetup(o, first, sigma_e, !estimate);
+    const auto nbs = FindNeighbours(st, o.neighbour_margin, 2.0 * sigma_e + 1.0);
+    std::vector<State> next = st;
+    // Edge samples per sampled particle, summed in index order afterwards (thread-count independent).
+    const std::size_t n_sampled = estimate ? std::min<std::size_t>(n, 400) : 0;
+    std::vector<EdgeBins> per_particle(n_sampled);
+    std::vector<std::int64_t> cast_of(n, 0), used_of(n, 0);
+#pragma omp parallel for schedule(dynamic, 4)
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!st[i].valid) continue;
+      out[i] = refiner.Pass(st[i], nbs[i], ps, &next[i], i < n_sampled ? &per_particle[i] : nullptr, &cast_of[i],
+                            &used_of[i]);
+    }
+    EdgeBins bins;
+    for (const auto& b : per_particle)
+      for (int k = 0; k < EdgeBins::kBins; ++k) {
+        bins.sum[k] += b.sum[k];
+        bins.count[k] += b.count[k];
+      }
+    std::int64_t cast = 0, used = 0;
+    for (std::size_t i = 0; i < n; ++i) cast += cast_of[i], used += used_of[i];
+    st = std::move(next);
+    rs.profiles_cast = cast;
+    rs.profiles_used = used;
+    if (estimate) {
+      sigma_e = FitEdgeSigma(bins, sigma_e);
+      rs.edge_sigma_vox = sigma_e;
+      rs.edge_sigma_estimated = true;
+    }
+    if (progress && !progress({"refine", (pass + 1.0) / (o.iterations + 1.0), "pass " + std::to_string(pass + 1)})) {
+      rs.stopped = true;
+      break;
+    }
+  }
+  // Duplicates (two candidates converged on one sphere): keep the one with more inlier profiles.
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!out[i].valid) continue;
+    for (std::size_t j = i + 1; j < n; ++j) {
+      if (!out[j].valid) continue;
+      const double dist = (out[i].centre_vox - out[j].centre_vox).norm();
+      if (dist < 0.5 * std::max(out[i].radius_vox, out[j].radius_vox)) {
+        if (out[j].num_profiles > out[i].num_profiles) {
+          out[i].valid = false;
+          break;
+        }
+        out[j].valid = false;
+      }
+    }
+  }
+  for (const auto& r : out) rs.rejected += r.valid ? 0 : 1;
+  return out;
+}
+
+template std::vector<RefinedSphere> RefineSpheres(const Volume<std::uint8_t>&, const std::vector<Candidate>&,
+                                                  const GreyLevels&, const RefineOptions&, RefineStats*,
+                                                  const ProgressCallback&);
+template std::vector<RefinedSphere> RefineSpheres(const Volume<std::uint16_t>&, const std::vector<Candidate>&,
+                                                  const GreyLevels&, const RefineOptions&, RefineStats*,
+                                                  const ProgressCallback&);
+template std::vector<RefinedSphere> RefineSpheres(const Volume<float>&, const std::vector<Candidate>&,
+                                                  const GreyLevels&, const RefineOptions&, RefineStats*,
+                                                  const ProgressCallback&);
+
+}  // namespace tomosinter

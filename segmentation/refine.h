@@ -1,0 +1,70 @@
+// Sub-voxel refinement of candidate spheres: radial grey-level profiles along evenly spread
+// (Fibonacci) directions, the surface at the strongest grey-level descent of each profile (parabolic
+// sub-sample peak), automatic exclusion of profiles that meet a neighbour, the volume border, a weak
+// or inverted edge, then a robust geometric sphere fit (algebraic start, Gauss-Newton with Tukey or
+// Huber weights), iterated with re-centred profiles. The inward curvature bias of the maximum-gradient
+// surface of a blurred sphere (~ sigma^2 / R) is corrected with the edge blur sigma, given or
+// estimated from the profiles. Voxel units, coordinates of the given volume.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "core/log.h"
+#include "core/types.h"
+#include "core/volume.h"
+#include "segmentation/candidates.h"
+#include "segmentation/filters.h"
+#include "segmentation/options.h"
+
+namespace tomosinter {
+
+// Directions spread evenly on the unit sphere (Fibonacci lattice), deterministic.
+std::vector<Vec3> FibonacciDirections(int n);
+
+// Robust geometric sphere fit to surface points.
+struct SphereFit {
+  bool ok = false;
+  Vec3 centre = Vec3::Zero();
+  double radius = 0.0;
+  double rms_residual = 0.0;   // RMS geometric residual of the inliers
+  double centre_sigma = 0.0;   // 1-sigma centre uncertainty (RMS over axes) from the covariance
+  double radius_sigma = 0.0;   // 1-sigma radius uncertainty from the covariance
+  int num_inliers = 0;         // points with a non-zero robust weight (Tukey) / within k sigma (Huber)
+  std::vector<double> weights; // final robust weight of each point
+};
+// loss: "tukey" or "huber"; k: loss scale in robust sigmas (1.4826 MAD, floored at `min_scale`).
+SphereFit FitSphere(const std::vector<Vec3>& points, const std::string& loss, double k,
+                    double min_scale = 0.05);
+
+// Width s of the edge f(u) = A + B Phi(-(u - u0) / s) fitted (Gauss-Newton) to samples (u, f);
+// `fallback` when there are fewer than 20 samples or the fit fails.
+double FitErfWidth(const std::vector<double>& u, const std::vector<double>& f, double fallback);
+
+struct RefinedSphere {
+  bool valid = false;            // false: rejected (no sphere found at this candidate)
+  Vec3 centre_vox = Vec3::Zero();
+  double radius_vox = 0.0;       // bias-corrected radius
+  double residual_vox = 0.0;     // RMS fit residual
+  double centre_sigma_vox = 0.0;
+  double radius_sigma_vox = 0.0;
+  int num_profiles = 0;          // inlier profiles of the final fit
+  int num_directions = 0;        // profiles cast
+  std::uint32_t flags = 0;       // ParticleFlag bits (border, poor fit)
+};
+
+struct RefineStats {
+  double edge_sigma_vox = 0.0;   // edge blur used for the bias correction (given or estimated)
+  bool edge_sigma_estimated = false;
+  std::int64_t profiles_cast = 0;
+  std::int64_t profiles_used = 0;
+  std::int64_t rejected = 0;     // candidates without an acceptable sphere
+  bool stopped = false;          // the progress callback asked to stop (results of the last pass)
+};
+
+template <typename T>
+std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<Candidate>& candidates,
+                                         const GreyLevels& levels, const RefineOptions& options,
+                                         RefineStats* stats, const ProgressCallback& progress);
+
+}  // namespace tomosinter

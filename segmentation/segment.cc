@@ -1,0 +1,391 @@
+#include "segmentation/segment.h"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <sstream>
+
+#include "core/measure.h"
+#include "segmentation/candidates.h"
+#include "segmentation/necks.h"
+#include "segmentation/refine.h"
+#include "segmentation/sampler.h"
+
+namespace tomosinter {
+
+std::string SegmentationSummary::BriefReport() const {
+  std::ostringstream os;
+  os << "segmentation: " << termination << ", " << num_voxels << " voxels, " << num_particles << " particles ("
+     << num_candidates << " candidates, " << num_rejected << " rejected, " << num_poor_fit << " poor fit, "
+     << num_touching_border << " at the border), " << num_contacts << " necks, " << num_ambiguous
+     << " ambiguous pairs\n";
+  os << "grey levels: pore " << grey.pore << ", solid " << grey.solid << " (histogram " << grey_histogram.method
+     << ": " << grey_histogram.pore << ", " << grey_histogram.solid << "); edge sigma " << edge_sigma_vox
+     << " vox" << (edge_sigma_estimated ? " (estimated)" : " (given)") << "\n";
+  os << "slabs: " << slabs << " x " << slab_slices << " slices (halo " << halo_slices << "), peak working "
+     << peak_working_bytes / (1 << 20) << " MiB\n";
+  os << "timings:";
+  for (const auto& [k, t] : timings_s) os << " " << k << " " << t << " s;";
+  os << "\n";
+  for (const auto& w : warnings) os << "warning: " << w << "\n";
+  return os.str();
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Seconds(Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); }
+
+// Restores the OpenMP thread count on scope exit.
+class ThreadScope {
+ public:
+  explicit ThreadScope(int n) : saved_(omp_get_max_threads()) {
+    if (n > 0) omp_set_num_threads(n);
+  }
+  ~ThreadScope() { omp_set_num_threads(saved_); }
+
+ private:
+  int saved_;
+};
+
+// Mean of values within +-4 robust sigmas of their median (symmetric trim: unbiased for symmetric
+// noise, robust to marker holes, necks and walls). NaN when empty.
+double TrimmedMean(std::vector<float>& v) {
+  if (v.empty()) return std::nan("");
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  const double med = *mid;
+  std::vector<float> dev(v.size());
+  for (std::size_t i = 0; i < v.size(); ++i) dev[i] = static_cast<float>(std::abs(v[i] - med));
+  const auto dmid = dev.begin() + static_cast<std::ptrdiff_t>(dev.size() / 2);
+  std::nth_element(dev.begin(), dmid, dev.end());
+  const double lim = 4.0 * 1.4826 * std::max(static_cast<double>(*dmid), 1e-12);
+  double sum = 0.0;
+  std::int64_t n = 0;
+  for (float x : v)
+    if (std::abs(x - med) <= lim) sum += x, ++n;
+  return n > 0 ? sum / n : med;
+}
+
+// Pure-phase levels from voxels deep inside the fitted spheres and far from all of them.
+template <typename T>
+GreyLevels LevelsFromSpheres(const Volume<T>& v, const std::vector<SphereVox>& s, double sigma,
+                             const GreyLevels& start, std::vector<std::string>* warnings) {
+  GreyLevels g = start;
+  const double margin = 3.0 * sigma + 1.5;
+  std::vector<float> solid;
+  std::int64_t core_voxels = 0;
+  for (const auto& p : s) {
+    const double rc = std::min(p.radius_vox - margin, 0.6 * p.radius_vox);
+    if (rc > 0) core_voxels += static_cast<std::int64_t>(4.2 * rc * rc * rc);
+  }
+  const std::int64_t stride = std::max<std::int64_t>(1, static_cast<std::int64_t>(std::cbrt(core_voxels / 4e6)) + 1);
+  for (const auto& p : s) {
+    const double rc = std::min(p.radius_vox - margin, 0.6 * p.radius_vox);
+    if (rc < 1.0) continue;
+    const Vec3 lo = (p.centre_vox.array() - rc).ceil().matrix(), hi = (p.centre_vox.array() + rc).floor().matrix();
+    for (std::int64_t z = std::max<std::int64_t>(0, lo.z()); z <= std::min<std::int64_t>(v.nz() - 1, hi.z()); z += stride)
+      for (std::int64_t y = std::max<std::int64_t>(0, lo.y()); y <= std::min<std::int64_t>(v.ny() - 1, hi.y()); y += stride)
+        for (std::int64_t x = std::max<std::int64_t>(0, lo.x()); x <= std::min<std::int64_t>(v.nx() - 1, hi.x()); x += stride)
+          if ((Vec3(x, y, z) - p.centre_vox).squaredNorm() <= rc * rc) solid.push_back(static_cast<float>(v(x, y, z)));
+  }
+  if (solid.size() >= 200) g.solid = TrimmedMean(solid);
+  // Pore: voxels (on a grid capped at ~4e6 samples) more than `margin` outside every sphere.
+  double rmax = 0.0;
+  for (const auto& p : s) rmax = std::max(rmax, p.radius_vox);
+  const double cell = std::max(4.0, rmax + margin);
+  const std::int64_t gx = static_cast<std::int64_t>(std::ceil(v.nx() / cell)) + 1,
+                     gy = static_cast<std::int64_t>(std::ceil(v.ny() / cell)) + 1,
+                     gz = static_cast<std::int64_t>(std::ceil(v.nz() / cell)) + 1;
+  std::vector<std::vector<std::int32_t>> grid(gx * gy * gz);
+  for (std::size_t k = 0; k < s.size(); ++k) {
+    const Eigen::Array3i c = (s[k].centre_vox / cell).array().floor().cast<int>().max(0);
+    grid[std::min<std::int64_t>(c(0), gx - 1) + gx * (std::min<std::int64_t>(c(1), gy - 1) + gy * std::min<std::int64_t>(c(2), gz - 1))]
+        .push_back(static_cast<std::int32_t>(k));
+  }
+  const std::int64_t pstride = std::max<std::int64_t>(1, static_cast<std::int64_t>(std::cbrt(v.size() / 4e6)) + 1);
+  std::vector<float> pore;
+  for (std::int64_t z = 0; z < v.nz(); z += pstride)
+    for (std::int64_t y = 0; y < v.ny(); y += pstride)
+      for (std::int64_t x = 0; x < v.nx(); x += pstride) {
+        const Vec3 q(x, y, z);
+        const std::int64_t cx = static_cast<std::int64_t>(x / cell), cy = static_cast<std::int64_t>(y / cell),
+                           cz = static_cast<std::int64_t>(z / cell);
+        bool near = false;
+        for (std::int64_t dz = -1; dz <= 1 && !near; ++dz)
+          for (std::int64_t dy = -1; dy <= 1 && !near; ++dy)
+            for (std::int64_t dx = -1; dx <= 1 && !near; ++dx) {
+              const std::int64_t a = cx + dx, b = cy + dy, c = cz + dz;
+              if (a < 0 || b < 0 || c < 0 || a >= gx || b >= gy || c >= gz) continue;
+              for (std::int32_t k : grid[a + gx * (b + gy * c)]) {
+                const double lim = s[k].radius_vox + margin;
+                if ((q - s[k].centre_vox).squaredNorm() < lim * lim) {
+                  near = true;
+                  break;
+                }
+              }
+            }
+        if (!near) pore.push_back(static_cast<float>(v(x, y, z)));
+      }
+  if (pore.size() >= 500) {
+    g.pore = TrimmedMean(pore);
+  } else if (warnings) {
+    warnings->push_back("too few pore voxels far from the spheres (" + std::to_string(pore.size()) +
+                        "): pore grey level kept from the histogram");
+  }
+  g.threshold = 0.5 * (g.pore + g.solid);
+  g.method = start.method + "+spheres";
+  return g;
+}
+
+template <typename T>
+SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o, const ProgressCallback& progress,
+                                SegmentationResult result) {
+  SegmentationSummary& sum = result.summary;
+  Scan& scan = result.scan;
+  sum.num_voxels = v.size();
+  const double vs = v.voxel_size_m();
+  auto stop = [&](const std::string& stage) {
+    sum.termination = "stopped";
+    sum.warnings.push_back("stopped by the progress callback during " + stage);
+    return result;
+  };
+  // Grey levels.
+  auto t0 = Clock::now();
+  sum.histogram = ComputeHistogramOf(v, o.grey.histogram_bins);
+  bool two_phase = true;
+  try {
+    sum.grey_histogram = EstimateGreyLevels(sum.histogram, o.grey);
+  } catch (const InputError& e) {
+    two_phase = false;
+    sum.warnings.push_back(e.what());
+  }
+  if (two_phase && o.grey.method != "manual") {
+    const GreyLevels& g = sum.grey_histogram;
+    const double spread = std::max(g.pore_sigma, g.solid_sigma);
+    // An Otsu split of one noise peak gives two fitted peaks much closer than their widths; real
+    // two-phase scans (even blurred and noisy, the valley filled by partial volume) do not.
+    if (std::abs(g.solid - g.pore) < 1.0 * spread) {
+      two_phase = false;
+      sum.warnings.push_back("no two-phase contrast: histogram peaks at " + std::to_string(g.pore) + " and " +
+                             std::to_string(g.solid) + " are closer than one noise sigma (" + std::to_string(spread) +
+                             "); no particles. Set segmentation.grey.method = manual if the scan has one phase");
+    }
+  }
+  sum.grey = sum.grey_histogram;
+  sum.timings_s["grey"] = Seconds(t0);
+  if (!two_phase) return result;
+  if (progress && !progress({"segment", 0.05, "grey levels"})) return stop("grey levels");
+
+  // Candidates.
+  t0 = Clock::now();
+  CandidateStats cs;
+  auto cands = DetectCandidates(v, sum.grey, o.candidates, o.slabs, &cs, progress);
+  sum.timings_s["candidates"] = Seconds(t0);
+  sum.num_local_maxima = cs.local_maxima;
+  sum.slabs = cs.slabs;
+  sum.slab_slices = cs.slab_slices;
+  sum.halo_slices = cs.halo_slices;
+  sum.peak_working_bytes = std::max(sum.peak_working_bytes, cs.peak_slab_bytes);
+  if (cs.stopped) return stop("candidates");
+  std::int64_t too_big = 0;
+  std::erase_if(cands, [&](const Candidate& c) {
+    const bool big = c.radius_vox > o.candidates.max_radius_vox;
+    too_big += big ? 1 : 0;
+    return big;
+  });
+  if (too_big > 0)
+    sum.warnings.push_back(std::to_string(too_big) + " distance maxima above candidates.max_radius_vox = " +
+                           std::to_string(o.candidates.max_radius_vox) + " dropped (all-solid region?)");
+  sum.num_candidates = static_cast<std::int64_t>(cands.size());
+
+  // Refinement.
+  t0 = Clock::now();
+  RefineStats rs;
+  RefineOptions ro = o.refine;
+  const auto refined = RefineSpheres(v, cands, sum.grey, ro, &rs, progress);
+  sum.timings_s["refine"] = Seconds(t0);
+  if (rs.stopped) return stop("refinement");
+  sum.edge_sigma_vox = rs.edge_sigma_vox;
+  sum.edge_sigma_estimated = rs.edge_sigma_estimated;
+  sum.num_rejected = rs.rejected;
+  std::vector<SphereVox> spheres;
+  std::vector<const RefinedSphere*> kept;
+  for (const auto& r : refined) {
+    if (!r.valid) continue;
+    spheres.push_back({r.centre_vox, r.radius_vox});
+    kept.push_back(&r);
+  }
+  if (progress && !progress({"segment", 0.7, "spheres refined"})) return stop("refinement");
+  if (spheres.empty()) {
+    sum.warnings.push_back("no spheres found" + std::string(cands.empty() ? " (no distance maxima)" : "") +
+                           (o.grey.polarity == "bright" ? "; if the pores are bright set segmentation.grey.polarity = dark"
+                                                        : ""));
+  }
+
+  // Pure-phase levels.
+  t0 = Clock::now();
+  if (o.grey.refine_from_spheres && o.grey.method != "manual" && !spheres.empty())
+    sum.grey = LevelsFromSpheres(v, spheres, rs.edge_sigma_vox, sum.grey, &sum.warnings);
+  sum.timings_s["levels"] = Seconds(t0);
+
+  // Contacts.
+  t0 = Clock::now();
+  const double data_sigma = o.refine.psf_sigma_vox > 0
+                                ? std::sqrt(o.refine.psf_sigma_vox * o.refine.psf_sigma_vox + 1.0 / 12.0)
+                                : EstimateDataSigma(v, spheres, sum.grey, std::sqrt(std::max(0.04, rs.edge_sigma_vox * rs.edge_sigma_vox - 1.0 / 6.0)));
+  sum.data_sigma_vox = data_sigma;
+  const auto contacts = MeasureContacts(v, spheres, sum.grey, data_sigma, o.contacts);
+  sum.timings_s["contacts"] = Seconds(t0);
+
+  // Scan tables in metres.
+  ParticleSet& ps = scan.particles;
+  ps.reserve(static_cast<std::int64_t>(spheres.size()));
+  for (std::size_t k = 0; k < spheres.size(); ++k) {
+    const RefinedSphere& r = *kept[k];
+    ps.Add(static_cast<ParticleId>(k), v.VoxelToWorld(r.centre_vox), r.radius_vox * vs);
+    ps.flags.back() = r.flags;
+    ps.quality.push_back({r.residual_vox * vs, r.centre_sigma_vox * vs, r.radius_sigma_vox * vs, r.num_profiles});
+    sum.num_poor_fit += (r.flags & kParticlePoorFit) ? 1 : 0;
+    sum.num_touching_border += (r.flags & kParticleTouchesBorder) ? 1 : 0;
+  }
+  for (const auto& c : contacts) {
+    scan.contacts.Add(static_cast<ParticleId>(c.i), static_cast<ParticleId>(c.j), c.overlap_vox * vs,
+                      c.neck_radius_vox * vs, c.flags);
+    sum.num_contacts += (c.flags & kContactNeck) ? 1 : 0;
+    sum.num_ambiguous += (c.flags & kContactAmbiguous) ? 1 : 0;
+  }
+  sum.num_particles = ps.size();
+
+  // Density and coordination.
+  t0 = Clock::now();
+  std::array<std::int64_t, 3> lo = o.measure.roi_lo, hi = o.measure.roi_hi;
+  const std::array<std::int64_t, 3> n{v.nx(), v.ny(), v.nz()};
+  for (int a = 0; a < 3; ++a) {
+    if (hi[a] == 0) hi[a] = n[a];
+    if (hi[a] > n[a] || lo[a] >= hi[a])
+      throw InputError("segmentation.measure.roi = [" + std::to_string(lo[a]) + ", " + std::to_string(hi[a]) +
+                       ") in axis " + std::to_string(a) + ". Violated constraint: inside the (cropped) volume extent " +
+                       std::to_string(n[a]));
+  }
+  double gsum = 0.0;
+  std::int64_t gcount = 0;
+#pragma omp parallel for reduction(+ : gsum, gcount) schedule(static)
+  for (std::int64_t z = lo[2]; z < hi[2]; ++z)
+    for (std::int64_t y = lo[1]; y < hi[1]; ++y) {
+      const T* row = v.data() + v.Index(0, y, z);
+      for (std::int64_t x = lo[0]; x < hi[0]; ++x) {
+        const double g = static_cast<double>(row[x]);
+        if (std::isfinite(g)) gsum += g, ++gcount;
+      }
+    }
+  if (gcount > 0) scan.density_voxels = (gsum / gcount - sum.grey.pore) / (sum.grey.solid - sum.grey.pore);
+  Box3 box;
+  box.lo = v.VoxelToWorld(Vec3(lo[0] - 0.5, lo[1] - 0.5, lo[2] - 0.5));
+  box.hi = v.VoxelToWorld(Vec3(hi[0] - 0.5, hi[1] - 0.5, hi[2] - 0.5));
+  const double roi_voxels = static_cast<double>(hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]);
+  const double spacing_vox = std::max(o.measure.particle_density_spacing_vox, std::cbrt(roi_voxels / 2e6));
+  scan.density_particles = SolidFractionInBox(ps, box, spacing_vox * vs);
+  if (!ps.empty()) {
+    double mean_r = 0.0;
+    for (double r : ps.radius_m) mean_r += r;
+    mean_r /= static_cast<double>(ps.size());
+    const Coordination z = ComputeCoordination(ps, scan.contacts, o.measure.interior_border_factor * mean_r);
+    scan.coordination_all = z.all;
+    scan.coordination_interior = z.num_interior > 0 ? z.interior : std::nan("");
+  }
+  sum.timings_s["measure"] = Seconds(t0);
+  if (progress) progress({"segment", 1.0, std::to_string(ps.size()) + " particles"});
+  return result;
+}
+
+// Pre-processing that needs a float copy; returns false when nothing is to be done.
+template <typename T>
+bool NeedsFloatCopy(const Volume<T>& v, const SegmentationOptions& o) {
+  bool non_finite = false;
+  if constexpr (std::is_floating_point_v<T>) {
+    for (const T x : v.span())
+      if (!std::isfinite(x)) {
+        non_finite = true;
+        break;
+      }
+  }
+  return o.crop.enabled || o.denoise.method != "none" || o.rings.enabled || non_finite;
+}
+
+template <typename T>
+SegmentationResult SegmentEntry(const Volume<T>& v, const SegmentationOptions& o, const ProgressCallback& progress) {
+  o.Check();
+  ThreadScope threads(o.threads);
+  if (v.empty()) throw InputError("segment: the volume is empty (shape " + v.shape().ToString() + ")");
+  SegmentationResult result;
+  ScanInfo& info = result.scan.info;
+  info.voxel_size_m = v.voxel_size_m();
+  info.shape = v.shape();
+  info.origin_m = v.origin_m();
+  const auto t_all = Clock::now();
+  if (!NeedsFloatCopy(v, o)) {
+    result = SegmentTyped(v, o, progress, std::move(result));
+    result.summary.timings_s["total"] = Seconds(t_all);
+    return result;
+  }
+  auto t0 = Clock::now();
+  // Crop box.
+  std::array<std::int64_t, 3> lo{0, 0, 0}, hi{v.nx(), v.ny(), v.nz()};
+  if (o.crop.enabled) {
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = o.crop.lo[a];
+      if (o.crop.hi[a] != 0) hi[a] = o.crop.hi[a];
+      if (hi[a] > std::array<std::int64_t, 3>{v.nx(), v.ny(), v.nz()}[a] || lo[a] >= hi[a])
+        throw InputError("segmentation.crop = [" + std::to_string(lo[a]) + ", " + std::to_string(hi[a]) +
+                         ") in axis " + std::to_string(a) + ". Violated constraint: inside the volume shape " +
+                         v.shape().ToString());
+    }
+  }
+  VolumeF32 work(Shape3{hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]}, 0.0f, v.voxel_size_m());
+  work.set_origin_m(v.VoxelToWorld(Vec3(lo[0], lo[1], lo[2])));
+  std::int64_t bad = 0, first_bad = -1;
+  for (std::int64_t z = 0; z < work.nz(); ++z)
+    for (std::int64_t y = 0; y < work.ny(); ++y)
+      for (std::int64_t x = 0; x < work.nx(); ++x) {
+        const float g = static_cast<float>(v(x + lo[0], y + lo[1], z + lo[2]));
+        if (!std::isfinite(g)) {
+          if (first_bad < 0) first_bad = v.Index(x + lo[0], y + lo[1], z + lo[2]);
+          ++bad;
+        }
+        work(x, y, z) = g;
+      }
+  if (bad > 0) {
+    if (!o.grey.replace_non_finite)
+      throw InputError("segment: the volume has " + std::to_string(bad) + " NaN/Inf voxels (first at index " +
+                       std::to_string(first_bad) + "); set segmentation.grey.replace_non_finite = true to treat them as pore");
+    // Replace by the pore level of the finite voxels' histogram.
+    const GreyLevels g = EstimateGreyLevels(ComputeHistogramOf(work, o.grey.histogram_bins), o.grey);
+    for (auto& x : work.span())
+      if (!std::isfinite(x)) x = static_cast<float>(g.pore);
+    result.summary.warnings.push_back(std::to_string(bad) + " NaN/Inf voxels replaced by the pore level");
+  }
+  if (o.rings.enabled) SuppressRings(work, o.rings);
+  if (o.denoise.method != "none") work = Denoise(work, o.denoise);
+  result.summary.timings_s["preprocess"] = Seconds(t0);
+  result.summary.peak_working_bytes = work.size() * static_cast<std::int64_t>(sizeof(float));
+  result = SegmentTyped(work, o, progress, std::move(result));
+  result.summary.timings_s["total"] = Seconds(t_all);
+  return result;
+}
+
+}  // namespace
+
+SegmentationResult SegmentScan(const AnyVolume& volume, const SegmentationOptions& options,
+                               const ProgressCallback& progress) {
+  return std::visit([&](const auto& v) { return SegmentEntry(v, options, progress); }, volume);
+}
+
+SegmentationResult SegmentScan(const VolumeF32& volume, const SegmentationOptions& options,
+                               const ProgressCallback& progress) {
+  return SegmentEntry(volume, options, progress);
+}
+
+}  // namespace tomosinter

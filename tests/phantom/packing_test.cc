@@ -1,0 +1,233 @@
+// Packing statistics (density, PSD, overlaps), containers, determinism, bad options, inverse opal.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+
+#include "core/error.h"
+#include "core/measure.h"
+#include "core/units.h"
+#include "phantom/inverse_opal.h"
+#include "phantom/packing.h"
+#include "phantom/rng.h"
+
+namespace tomosinter::phantom {
+namespace {
+
+// The acceptance: residual overlaps below 1e-3 R.
+constexpr double kOverlapTol = 1e-3;
+
+PackingOptions SmallPeriodic(double density) {
+  PackingOptions o;
+  o.container = ContainerKind::kPeriodicBox;
+  o.box_size_m = Vec3::Constant(110e-6);
+  o.sizes.mean_radius_m = 10e-6;
+  o.target_density = density;
+  o.seed = 5;
+  return o;
+}
+
+TEST(PhantomPacking, PeriodicMonodisperseReachesDensityWithoutOverlap) {
+  for (double density : {0.60, 0.63}) {
+    const PackingOptions o = SmallPeriodic(density);
+    PackingSummary s;
+    const ParticleSet p = GeneratePacking(o, &s);
+    EXPECT_TRUE(s.converged) << s.BriefReport();
+    EXPECT_NEAR(p.SolidVolume() / o.ContainerVolume(), density, 1e-12);
+    EXPECT_LT(MaxRelativeOverlap(p, o), kOverlapTol);
+    EXPECT_NEAR(double(p.size()), density * o.ContainerVolume() / (4.0 / 3.0 * kPi * 1e-15), 1.0);
+    for (const Vec3& x : p.position_m)
+      ASSERT_TRUE((x.array() >= 0).all() && (x.array() < 110e-6).all());
+    // One common radius scale within 1/(3N) of 1 fixes the density exactly.
+    for (double r : p.radius_m) ASSERT_NEAR(r, 10e-6, 10e-6 / (3.0 * p.size()));
+  }
+}
+
+TEST(PhantomPacking, HomogeneousInPeriodicBox) {
+  // Solid fraction of each octant (periodic: no wall layer) within a few percent of the target.
+  const PackingOptions o = SmallPeriodic(0.62);
+  const ParticleSet p = GeneratePacking(o);
+  // Replicate the periodic images near the octant borders by measuring on a shifted copy inside.
+  ParticleSet images;
+  ParticleId id = 1;
+  for (int dz = -1; dz <= 1; ++dz)
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dx = -1; dx <= 1; ++dx)
+        for (std::int64_t i = 0; i < p.size(); ++i)
+          images.Add(id++, p.position_m[i] + 110e-6 * Vec3(dx, dy, dz), p.radius_m[i]);
+  double total = 0.0;
+  for (int oct = 0; oct < 8; ++oct) {
+    Box3 b;
+    b.lo = 55e-6 * Vec3(oct & 1, (oct >> 1) & 1, (oct >> 2) & 1);
+    b.hi = b.lo + Vec3::Constant(55e-6);
+    const double f = SolidFractionInBox(images, b, 1e-6);
+    EXPECT_NEAR(f, 0.62, 0.06) << "octant " << oct;
+    total += f / 8;
+  }
+  EXPECT_NEAR(total, 0.62, 2e-3);  // sampling error of the midpoint rule only
+}
+
+TEST(PhantomPacking, BoxAndCylinderWalls) {
+  for (ContainerKind kind : {ContainerKind::kBox, ContainerKind::kCylinder}) {
+    PackingOptions o;
+    o.container = kind;
+    // Hard walls leave a looser layer: a container of ~8 diameters reaches about 0.58 (box).
+    o.box_size_m = Vec3(100e-6, 100e-6, 100e-6);
+    o.cylinder_radius_m = 50e-6;
+    o.cylinder_height_m = 100e-6;
+    o.sizes.mean_radius_m = 6e-6;
+    o.target_density = 0.55;
+    o.seed = 9;
+    PackingSummary s;
+    const ParticleSet p = GeneratePacking(o, &s);
+    EXPECT_TRUE(s.converged) << ContainerKindName(kind) << ": " << s.BriefReport();
+    EXPECT_LT(MaxRelativeOverlap(p, o), kOverlapTol);
+    EXPECT_NEAR(p.SolidVolume() / o.ContainerVolume(), 0.55, 1e-12);
+    for (std::int64_t i = 0; i < p.size(); ++i) {
+      const Vec3& x = p.position_m[i];
+      const double r = p.radius_m[i] * (1.0 - kOverlapTol);
+      if (kind == ContainerKind::kBox) {
+        ASSERT_TRUE((x.array() >= r).all() && (x.array() <= o.box_size_m.array() - r).all());
+      } else {
+        ASSERT_LE(std::hypot(x.x() - 50e-6, x.y() - 50e-6), 50e-6 - r);
+        ASSERT_TRUE(x.z() >= r && x.z() <= 100e-6 - r);
+      }
+    }
+  }
+}
+
+TEST(PhantomPacking, LognormalSizeDistributionStatistics) {
+  SizeDistributionOptions d;
+  d.kind = SizeKind::kLognormal;
+  d.mean_radius_m = 10e-6;
+  d.sigma_radius_m = 2e-6;
+  const SizeSampler sampler(d);
+  Rng rng(3);
+  constexpr int kN = 40000;
+  double s = 0, s2 = 0;
+  for (int k = 0; k < kN; ++k) {
+    const double r = sampler.Sample(rng);
+    s += r;
+    s2 += r * r;
+  }
+  const double mean = s / kN, sd = std::sqrt(s2 / kN - mean * mean);
+  // 5 standard errors.
+  EXPECT_NEAR(mean, 10e-6, 5 * 2e-6 / std::sqrt(double(kN)));
+  EXPECT_NEAR(sd / 2e-6, 1.0, 0.03);
+  // The packing keeps that distribution (one common scale factor within 1/(3N) of 1).
+  PackingOptions o = SmallPeriodic(0.62);
+  o.box_size_m = Vec3::Constant(95e-6);
+  o.sizes = d;
+  const ParticleSet p = GeneratePacking(o);
+  double pm = 0, pm2 = 0;
+  for (double r : p.radius_m) { pm += r; pm2 += r * r; }
+  pm /= p.size();
+  EXPECT_NEAR(pm, 10e-6, 5 * 2e-6 / std::sqrt(double(p.size())));
+  EXPECT_NEAR(std::sqrt(pm2 / p.size() - pm * pm) / 2e-6, 1.0, 0.25);
+  EXPECT_LT(MaxRelativeOverlap(p, o), kOverlapTol);
+}
+
+TEST(PhantomPacking, MeasuredDistributionFromCsv) {
+  const std::string path = std::string(TOMOSINTER_BINARY_DIR) + "/phantom_psd_test.csv";
+  {
+    std::ofstream f(path);
+    f << "diameter_m,weight\n16e-6,1\n24e-6,3\n";
+  }
+  SizeDistributionOptions d;
+  d.kind = SizeKind::kMeasured;
+  d.csv_path = path;
+  const SizeSampler sampler(d);
+  Rng rng(1);
+  int small = 0;
+  constexpr int kN = 20000;
+  for (int k = 0; k < kN; ++k) {
+    const double r = sampler.Sample(rng);
+    ASSERT_TRUE(r == 8e-6 || r == 12e-6);
+    small += r == 8e-6;
+  }
+  EXPECT_NEAR(double(small) / kN, 0.25, 5 * std::sqrt(0.25 * 0.75 / kN));
+  {
+    std::ofstream f(path);
+    f << "size\n1\n";
+  }
+  EXPECT_THROW(SizeSampler{d}, FileError);
+  {
+    std::ofstream f(path);
+    f << "radius\n-1e-6\n";
+  }
+  EXPECT_THROW(SizeSampler{d}, FileError);
+  std::remove(path.c_str());
+}
+
+TEST(PhantomPacking, DeterministicForSeedAndThreads) {
+  PackingOptions o = SmallPeriodic(0.6);
+  o.box_size_m = Vec3::Constant(80e-6);
+  o.num_threads = 1;
+  const ParticleSet a = GeneratePacking(o);
+  o.num_threads = 2;
+  const ParticleSet b = GeneratePacking(o);
+  ASSERT_EQ(a.size(), b.size());
+  for (std::int64_t i = 0; i < a.size(); ++i) ASSERT_EQ(a.position_m[i], b.position_m[i]);
+  o.seed = 6;
+  const ParticleSet c = GeneratePacking(o);
+  EXPECT_NE(a.position_m[0], c.position_m[0]);
+}
+
+TEST(PhantomPacking, RejectsBadOptions) {
+  PackingOptions o = SmallPeriodic(0.65);
+  try {
+    GeneratePacking(o);
+    FAIL() << "density above random close packing accepted";
+  } catch (const OptionError& e) {
+    EXPECT_NE(std::string(e.what()).find("0.64"), std::string::npos) << e.what();
+  }
+  o = SmallPeriodic(0.6);
+  o.sizes.mean_radius_m = -1e-6;
+  EXPECT_THROW(GeneratePacking(o), OptionError);
+  o = SmallPeriodic(0.6);
+  o.sizes.kind = SizeKind::kNormal;  // sigma 0
+  EXPECT_THROW(GeneratePacking(o), OptionError);
+  o = SmallPeriodic(0.6);
+  o.box_size_m.y() = 0;
+  EXPECT_THROW(GeneratePacking(o), OptionError);
+  o = SmallPeriodic(0.6);
+  o.container = ContainerKind::kBox;
+  o.box_size_m = Vec3::Constant(15e-6);  // smaller than a diameter
+  EXPECT_THROW(GeneratePacking(o), OptionError);
+  EXPECT_THROW(ParseContainerKind("sphere"), OptionError);
+  EXPECT_THROW(ParseSizeKind("bimodal"), OptionError);
+  o = SmallPeriodic(0.6);
+  o.max_iterations = 3;  // cannot relax: a clear numerical failure
+  EXPECT_THROW(GeneratePacking(o), NumericalError);
+}
+
+TEST(PhantomInverseOpal, TemplateLatticeAndEq9) {
+  InverseOpalOptions o;
+  o.size_ratio_k = 10;
+  o.shrink_xi = InverseOpalOptions::PaperShrinkFactor(10);
+  const InverseOpal opal = GenerateInverseOpal(o);
+  EXPECT_NEAR(opal.cube_edge_m, std::sqrt(2.0) * 1e-6, 1e-18);
+  EXPECT_EQ(opal.templates.size(), 14);  // 8 corners + 6 face centres
+  // Touching templates: nearest template distance = D_T.
+  double dmin = 1.0;
+  for (std::int64_t i = 0; i < opal.templates.size(); ++i)
+    for (std::int64_t j = i + 1; j < opal.templates.size(); ++j)
+      dmin = std::min(dmin, (opal.templates.position_m[i] - opal.templates.position_m[j]).norm());
+  EXPECT_NEAR(dmin, 1e-6, 1e-15);
+  // Every kept filler satisfies Eq. (9) with respect to every template.
+  for (std::int64_t i = 0; i < opal.filler.size(); ++i)
+    for (std::int64_t j = 0; j < opal.templates.size(); ++j)
+      ASSERT_GE((opal.filler.position_m[i] - opal.templates.position_m[j]).norm(),
+                (opal.filler.radius_m[i] + 0.5e-6) * (1 - o.shrink_xi));
+  EXPECT_NEAR(opal.fill_summary.density, 0.62, 1e-12);
+  EXPECT_LT(opal.fill_summary.max_overlap_rel, kOverlapTol);
+  // The count follows the excluded-volume expectation for a homogeneous fill (binomial scatter
+  // sqrt(N) ~ 27 at k = 10, and the fill's short-range order): within 5 %.
+  const double expected = ExpectedInverseOpalCount(o, double(opal.num_filled));
+  EXPECT_NEAR(double(opal.filler.size()) / expected, 1.0, 0.05)
+      << opal.filler.size() << " kept of " << opal.num_filled << ", expected " << expected;
+}
+
+}  // namespace
+}  // namespace tomosinter::phantom

@@ -1,0 +1,3 @@
+tomosinter_add_test(NAME segmentation_tests
+  SRCS edt_test.cc refine_test.cc segment_test.cc cases_test.cc overlay_test.cc
+  LINK segmentation phantom)

@@ -1,0 +1,63 @@
+#include "segmentation/refine.h"
+
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "segmentation/candidates.h"
+#include "test_volumes.h"
+
+namespace tomosinter {
+namespace {
+
+using testing::RenderSpheres;
+using testing::TestSphere;
+
+TEST(SegmentationRefine, FitSphereExactAndRobust) {
+  std::mt19937 rng(3);
+  std::normal_distribution<double> n01;
+  const Vec3 c(1.3, -2.1, 0.7);
+  const double r = 11.5;
+  std::vector<Vec3> pts;
+  for (const Vec3& d : FibonacciDirections(400)) pts.push_back(c + (r + 0.02 * n01(rng)) * d);
+  // 15 % gross outliers (marker holes, necks): points 3 voxels inside.
+  for (std::size_t i = 0; i < pts.size(); i += 7) pts[i] = c + (pts[i] - c).normalized() * (r - 3.0);
+  for (const std::string loss : {"tukey", "huber"}) {
+    const SphereFit fit = FitSphere(pts, loss, 3.0);
+    ASSERT_TRUE(fit.ok);
+    const double tol = loss == "tukey" ? 0.01 : 0.1;  // Huber keeps a bounded outlier influence
+    EXPECT_NEAR((fit.centre - c).norm(), 0.0, tol) << loss;
+    EXPECT_NEAR(fit.radius, r, tol) << loss;
+  }
+  const SphereFit fit = FitSphere(pts, "tukey", 3.0);
+  EXPECT_LT(fit.num_inliers, static_cast<int>(pts.size()) - 50);
+  EXPECT_GT(fit.centre_sigma, 0.0);
+  EXPECT_LT(fit.centre_sigma, 0.01);
+}
+
+TEST(SegmentationRefine, SingleSphereSubVoxel) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-0.5, 0.5);
+  for (double blur : {0.7, 1.0, 1.5}) {
+    double e_c = 0, e_r = 0;
+    const int trials = 4;
+    for (int t = 0; t < trials; ++t) {
+      const Vec3 c(24 + u(rng), 24 + u(rng), 24 + u(rng));
+      const double r = 10.0 + 4.0 * (u(rng) + 0.5);
+      const VolumeF32 v = RenderSpheres({48, 48, 48}, {{c, r}}, blur, 10.0, 100, 200, 7 + t);
+      GreyLevels g{100, 200, 150, 0, 0, "manual"};
+      RefineOptions o;
+      RefineStats st;
+      const auto out = RefineSpheres(v, {{c.array().round().matrix(), r - 0.7}}, g, o, &st, nullptr);
+      ASSERT_EQ(out.size(), 1u);
+      ASSERT_TRUE(out[0].valid);
+      e_c += (out[0].centre_vox - c).squaredNorm();
+      e_r += std::pow(out[0].radius_vox - r, 2);
+    }
+    EXPECT_LT(std::sqrt(e_c / trials), 0.05) << blur;
+    EXPECT_LT(std::sqrt(e_r / trials), 0.05) << blur;
+  }
+}
+
+}  // namespace
+}  // namespace tomosinter
