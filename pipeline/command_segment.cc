@@ -15,11 +15,7 @@
 namespace tomosinter::pipeline {
 
 namespace {
-std::string Fmt(double v) {
-  char b[40];
-  std::snprintf(b, sizeof b, "%.10g", v);
-  return b;
-}
+std::string Fmt(double v) { return FormatNumber(v); }
 std::string ScanDir(std::size_t k) {
   char b[32];
   std::snprintf(b, sizeof b, "scan_%04zu", k);

@@ -19,11 +19,7 @@ namespace tomosinter::pipeline {
 
 namespace {
 
-std::string Fmt(double v) {
-  char b[40];
-  std::snprintf(b, sizeof b, "%.10g", v);
-  return b;
-}
+std::string Fmt(double v) { return FormatNumber(v); }
 
 void WriteSimulationCsv(const SimulateOutputs& out, const std::string& dir) {
   WriteFileAtomic(dir + "/density.csv", CurveCsv(out.result.relative_density));

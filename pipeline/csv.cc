@@ -31,12 +31,14 @@ std::vector<std::string> Split(const std::string& line) {
   if (!line.empty() && line.back() == ',') out.emplace_back();
   return out;
 }
-std::string Fmt(double v) {
+std::string Fmt(double v) { return FormatNumber(v); }
+}  // namespace
+
+std::string FormatNumber(double v) {
   char buf[40];
   std::snprintf(buf, sizeof buf, "%.10g", v);
   return buf;
 }
-}  // namespace
 
 std::size_t CsvTable::Column(const std::string& name) const {
   const auto it = std::find(header.begin(), header.end(), name);

@@ -39,7 +39,8 @@ void WriteFileAtomic(const std::string& path, const std::string& text);
 // Creates the folder that will hold `path` (FileError naming it if that fails).
 void EnsureParentFolder(const std::string& path);
 
-// Formatting helpers (full double precision, "%.9g" style).
+// Formatting helpers: numbers as "%.10g".
+std::string FormatNumber(double v);
 std::string ParticlesCsv(const ParticleSet& p, double voxel_size_m = 0.0);  // + *_vox if voxel size
 std::string ContactsCsv(const ContactSet& c);
 std::string CurveCsv(const Curve& c);

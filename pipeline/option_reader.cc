@@ -1,5 +1,6 @@
 #include "pipeline/option_reader.h"
 
+#include <cmath>
 #include <fstream>
 #include <limits>
 #include <map>
@@ -144,6 +145,35 @@ void OptionReader::Get(const std::string& key, std::vector<std::string>* value) 
     else impl_->TypeError(key, e, "an array of strings");
   }
   *value = std::move(out);
+}
+
+void OptionReader::GetVec3(const std::string& key, double* xyz) {
+  impl_->known.insert(key);
+  if (!Has(key)) return;
+  std::vector<double> a;
+  Get(key, &a);
+  if (a.size() != 3)
+    throw OptionError(impl_->source + ": " + impl_->Dotted(key) + " has " + std::to_string(a.size()) +
+                      " entries; expected [x, y, z]");
+  for (int k = 0; k < 3; ++k) xyz[k] = a[k];
+}
+
+void OptionReader::GetInt3(const std::string& key, std::int64_t* xyz) {
+  double d[3] = {static_cast<double>(xyz[0]), static_cast<double>(xyz[1]), static_cast<double>(xyz[2])};
+  GetVec3(key, d);
+  for (int k = 0; k < 3; ++k) {
+    if (d[k] != std::floor(d[k]) || std::abs(d[k]) > 9e15)
+      throw OptionError(impl_->source + ": " + impl_->Dotted(key) + " entries must be integers (voxels)");
+    xyz[k] = static_cast<std::int64_t>(d[k]);
+  }
+}
+
+void OptionReader::GetUnsigned(const std::string& key, std::uint64_t* value) {
+  std::int64_t v = static_cast<std::int64_t>(*value);
+  Get(key, &v);
+  if (v < 0)
+    throw OptionError(impl_->source + ": " + impl_->Dotted(key) + " = " + std::to_string(v) + " must be >= 0");
+  *value = static_cast<std::uint64_t>(v);
 }
 
 bool OptionReader::GetText(const std::string& key, std::string* text) {

@@ -36,6 +36,12 @@ class OptionReader {
   void Get(const std::string& key, std::string* value);
   void Get(const std::string& key, std::vector<double>* value);
   void Get(const std::string& key, std::vector<std::string>* value);
+  // Reads a 3-vector [x, y, z] (numbers) or a 3-vector of integers (voxel indices); OptionError
+  // naming the key when the array has another length or (integers) a fractional entry.
+  void GetVec3(const std::string& key, double* xyz);
+  void GetInt3(const std::string& key, std::int64_t* xyz);
+  // Reads a non-negative integer (seeds).
+  void GetUnsigned(const std::string& key, std::uint64_t* value);
   // Reads a scalar (number, integer, boolean or string) as text, for options set by name
   // (`Options::Set(key, text)`); returns false if absent. Marks the key known.
   bool GetText(const std::string& key, std::string* text);

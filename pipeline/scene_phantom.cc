@@ -7,36 +7,6 @@ namespace tomosinter::pipeline {
 
 namespace {
 
-void GetVec3(OptionReader& t, const std::string& key, Vec3* v) {
-  if (!t.Has(key)) {
-    t.Declare(key);
-    return;
-  }
-  std::vector<double> a;
-  t.Get(key, &a);
-  if (a.size() != 3)
-    throw OptionError(t.source() + ": " + t.path() + "." + key + " has " + std::to_string(a.size()) +
-                      " entries; expected [x, y, z]");
-  *v = Vec3(a[0], a[1], a[2]);
-}
-
-void GetInt3(OptionReader& t, const std::string& key, std::array<std::int64_t, 3>* v) {
-  Vec3 d((*v)[0], (*v)[1], (*v)[2]);
-  GetVec3(t, key, &d);
-  for (int k = 0; k < 3; ++k) {
-    if (d[k] != std::floor(d[k]))
-      throw OptionError(t.source() + ": " + t.path() + "." + key + " entries must be integers");
-    (*v)[k] = static_cast<std::int64_t>(d[k]);
-  }
-}
-
-void GetU64(OptionReader& t, const std::string& key, std::uint64_t* v) {
-  std::int64_t s = static_cast<std::int64_t>(*v);
-  t.Get(key, &s);
-  if (s < 0) throw OptionError(t.source() + ": " + t.path() + "." + key + " = " + std::to_string(s) + " must be >= 0");
-  *v = static_cast<std::uint64_t>(s);
-}
-
 template <typename Enum, typename Parse>
 void GetEnum(OptionReader& t, const std::string& key, Enum* v, Parse parse) {
   std::string s;
@@ -67,15 +37,15 @@ void ReadImaging(OptionReader& t, phantom::ImagingOptions* o) {
   t.Get("capillary_x_m", &o->capillary_x_m);
   t.Get("capillary_y_m", &o->capillary_y_m);
   t.Get("capillary_grey", &o->capillary_grey);
-  GetU64(t, "seed", &o->seed);
+  t.GetUnsigned("seed", &o->seed);
 }
 
 void ReadRender(OptionReader& t, phantom::RenderOptions* o) {
   std::array<std::int64_t, 3> shape{o->shape.nx, o->shape.ny, o->shape.nz};
-  GetInt3(t, "shape", &shape);
+  t.GetInt3("shape", shape.data());
   o->shape = Shape3{shape[0], shape[1], shape[2]};
   t.Get("voxel_size_m", &o->voxel_size_m);
-  GetVec3(t, "origin_m", &o->origin_m);
+  t.GetVec3("origin_m", o->origin_m.data());
   t.Get("render_necks", &o->render_necks);
   t.Get("render_markers", &o->render_markers);
   t.Get("max_depth", &o->max_depth);
@@ -128,7 +98,7 @@ void ReadPhantomScene(OptionReader& p, PhantomScene* s) {
     auto& t = p.Table("packing");
     auto& o = s->packing;
     GetEnum(t, "container", &o.container, phantom::ParseContainerKind);
-    GetVec3(t, "box_size_m", &o.box_size_m);
+    t.GetVec3("box_size_m", o.box_size_m.data());
     t.Get("cylinder_radius_m", &o.cylinder_radius_m);
     t.Get("cylinder_height_m", &o.cylinder_height_m);
     t.Get("target_density", &o.target_density);
@@ -137,7 +107,7 @@ void ReadPhantomScene(OptionReader& p, PhantomScene* s) {
     t.Get("fba_tau", &o.fba_tau);
     t.Get("max_iterations", &o.max_iterations);
     t.Get("overlap_tolerance", &o.overlap_tolerance);
-    GetU64(t, "seed", &o.seed);
+    t.GetUnsigned("seed", &o.seed);
     t.Get("num_threads", &o.num_threads);
     auto& z = t.Table("sizes");
     GetEnum(z, "kind", &o.sizes.kind, phantom::ParseSizeKind);
@@ -159,15 +129,15 @@ void ReadPhantomScene(OptionReader& p, PhantomScene* s) {
     t.Get("contact_gap_m", &o.contact_gap_m);
     t.Get("initial_neck_ratio", &o.initial_neck_ratio);
     t.Get("coble_c", &o.coble_c);
-    GetInt3(t, "density_lo_vox", &o.density_lo_vox);
-    GetInt3(t, "density_hi_vox", &o.density_hi_vox);
+    t.GetInt3("density_lo_vox", o.density_lo_vox.data());
+    t.GetInt3("density_hi_vox", o.density_hi_vox.data());
     t.Get("density_margin_vox", &o.density_margin_vox);
     t.Get("density_tolerance", &o.density_tolerance);
-    GetU64(t, "seed", &o.seed);
+    t.GetUnsigned("seed", &o.seed);
     auto& m = t.Table("motion");
     m.Get("shrinkage_per_scan", &o.motion.shrinkage_per_scan);
-    GetVec3(m, "shrink_centre_m", &o.motion.shrink_centre_m);
-    GetVec3(m, "drift_per_scan_m", &o.motion.drift_per_scan_m);
+    m.GetVec3("shrink_centre_m", o.motion.shrink_centre_m.data());
+    m.GetVec3("drift_per_scan_m", o.motion.drift_per_scan_m.data());
     m.Get("jitter_sigma_m", &o.motion.jitter_sigma_m);
     m.Get("rotation_max_deg", &o.motion.rotation_max_deg);
     m.Get("rolling_fraction", &o.motion.rolling_fraction);
@@ -179,7 +149,7 @@ void ReadPhantomScene(OptionReader& p, PhantomScene* s) {
     k.Get("second_width_m", &o.markers.second_width_m);
     k.Get("second_depth_m", &o.markers.second_depth_m);
     GetEnum(k, "shape", &o.markers.shape, ParseMarkerShape);
-    GetVec3(k, "direction_body", &o.markers.direction_body);
+    k.GetVec3("direction_body", o.markers.direction_body.data());
     ReadRender(t.Table("render"), &o.render);
   }
   {

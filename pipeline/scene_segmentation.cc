@@ -8,23 +8,6 @@ namespace tomosinter::pipeline {
 
 namespace {
 
-void GetVec3i(OptionReader& t, const std::string& key, std::array<std::int64_t, 3>* v) {
-  if (!t.Has(key)) {
-    t.Declare(key);
-    return;
-  }
-  std::vector<double> a;
-  t.Get(key, &a);
-  if (a.size() != 3)
-    throw OptionError(t.source() + ": " + t.path() + "." + key + " has " + std::to_string(a.size()) +
-                      " entries; expected [x, y, z]");
-  for (int k = 0; k < 3; ++k) {
-    if (a[k] != static_cast<double>(static_cast<std::int64_t>(a[k])))
-      throw OptionError(t.source() + ": " + t.path() + "." + key + " entries must be integers (voxels)");
-    (*v)[k] = static_cast<std::int64_t>(a[k]);
-  }
-}
-
 // Emits TOML `key = value` lines.
 class TomlWriter {
  public:
@@ -53,8 +36,8 @@ void ReadSegmentationOptions(OptionReader& s, SegmentationOptions* o) {
   {
     auto& t = s.Table("crop");
     t.Get("enabled", &o->crop.enabled);
-    GetVec3i(t, "lo", &o->crop.lo);
-    GetVec3i(t, "hi", &o->crop.hi);
+    t.GetInt3("lo", o->crop.lo.data());
+    t.GetInt3("hi", o->crop.hi.data());
   }
   {
     auto& t = s.Table("denoise");
@@ -118,8 +101,8 @@ void ReadSegmentationOptions(OptionReader& s, SegmentationOptions* o) {
   {
     auto& t = s.Table("measure");
     auto& m = o->measure;
-    GetVec3i(t, "roi_lo", &m.roi_lo);
-    GetVec3i(t, "roi_hi", &m.roi_hi);
+    t.GetInt3("roi_lo", m.roi_lo.data());
+    t.GetInt3("roi_hi", m.roi_hi.data());
     t.Get("interior_border_factor", &m.interior_border_factor);
     t.Get("particle_density_spacing_vox", &m.particle_density_spacing_vox);
   }
