@@ -56,7 +56,7 @@ std::string Str(double x) {
 
 const std::map<std::string, Field>& Fields() {
   static const std::map<std::string, Field> f{
-      TS_S(integrator), TS_D(end_time_s), TS_D(temperature_K), TS_I(max_steps), TS_D(max_wall_time_s),
+      TS_S(integrator), TS_D(end_time_s), TS_D(until_density), TS_D(temperature_K), TS_I(max_steps), TS_D(max_wall_time_s),
       TS_I(threads), TS_D(implicit_tolerance), TS_D(step_neck_floor_frac), TS_D(implicit_regulariser), TS_D(cg_tolerance),
       TS_I(cg_max_iterations), TS_D(explicit_tolerance), TS_D(explicit_dt_s),
       TS_D(explicit_mass_scaling), TS_D(explicit_stability_safety), TS_S(explicit_on_unstable),
@@ -81,6 +81,8 @@ void SimulationOptions::Check() const {
   CheckOption(integrator == "implicit" || integrator == "explicit", p + "integrator", integrator,
               "implicit or explicit");
   CheckOption(end_time_s >= 0.0 && std::isfinite(end_time_s), p + "end_time_s", end_time_s, ">= 0");
+  CheckOption(until_density >= 0.0 && until_density < 1.0, p + "until_density", until_density,
+              "0 (off) or 0 < density < 1");
   CheckOption(temperature_K > 0.0 && std::isfinite(temperature_K), p + "temperature_K", temperature_K, "> 0");
   CheckOption(max_steps > 0, p + "max_steps", max_steps, "> 0");
   CheckOption(max_wall_time_s >= 0.0, p + "max_wall_time_s", max_wall_time_s, ">= 0");

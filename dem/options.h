@@ -14,6 +14,7 @@ struct SimulationOptions {
   double end_time_s = 3600.0;           // physical end time of the run, s
   double temperature_K = 1273.0;        // isothermal temperature, K (used when no schedule is given)
   long long max_steps = 50000000;       // hard limit on the number of steps
+  double until_density = 0.0;           // stop when the relative density reaches this (0 = off), < 1
   double max_wall_time_s = 0.0;         // stop after this wall time (0 = no limit), s
   int threads = 0;                      // OpenMP threads (0 = OpenMP default)
 

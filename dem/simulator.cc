@@ -27,6 +27,7 @@ std::string TerminationName(Termination t) {
     case Termination::kStopped: return "stopped";
     case Termination::kMaxSteps: return "max_steps";
     case Termination::kWallTime: return "wall_time";
+    case Termination::kDensity: return "density";
   }
   return "unknown";
 }
@@ -135,6 +136,14 @@ struct Simulator::Impl {
         summary.termination = Termination::kWallTime;
         stop = true;
         break;
+      }
+      if (options.until_density > 0.0) {
+        const double rho = Density(state);
+        if (std::isfinite(rho) && rho >= options.until_density) {
+          summary.termination = Termination::kDensity;
+          stop = true;
+          break;
+        }
       }
       const StepStats st = integrator->Step(&state, t);
       ++steps;

@@ -40,7 +40,8 @@ struct Frame {
   ContactSet contacts;    // overlaps and neck radii at time_s
 };
 
-enum class Termination { kEndTime, kStopped, kMaxSteps, kWallTime };
+// kDensity: options.until_density reached before end_time_s.
+enum class Termination { kEndTime, kStopped, kMaxSteps, kWallTime, kDensity };
 std::string TerminationName(Termination t);
 
 struct SimulationSummary {

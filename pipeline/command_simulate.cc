@@ -113,8 +113,9 @@ void AddSimulateCommand(CLI::App& app, const GlobalFlags& flags, Action* action)
       if (!csv_dir->empty()) WriteSimulationCsv(out, *csv_dir);
       if (!store_path->empty()) WriteSimulationStore(out, *store_path, *name);
       if (!flags.quiet) std::fputs(out.result.summary.BriefReport().c_str(), stderr);
-      return out.result.summary.termination == dem::Termination::kEndTime ||
-                     out.result.summary.termination == dem::Termination::kStopped
+      const auto term = out.result.summary.termination;
+      return term == dem::Termination::kEndTime || term == dem::Termination::kStopped ||
+                     term == dem::Termination::kDensity
                  ? 0
                  : 1;
     };

@@ -106,6 +106,26 @@ TEST_F(PipelineCli, SetRoutesMaterialAndSimulationKeys) {
   EXPECT_NE(toml.find("delta_b_D_b0 = 2e-12"), std::string::npos) << toml;
 }
 
+TEST_F(PipelineCli, UntilDensityStopsTheRun) {
+  SimulateInputs in;
+  in.particles_csv = P("p.csv");
+  in.temperature_K = 1273;
+  in.until_time_s = 3600;
+  in.frames = 3;
+  const SimulateOutputs full = RunSimulation(in);
+  ASSERT_GE(full.result.relative_density.size(), 2u);
+  const double d0 = full.result.relative_density.value.front();
+  const double d_end = full.result.relative_density.value.back();
+  ASSERT_GT(d_end, d0);
+  in.until_density = 0.5 * (d0 + d_end);
+  const SimulateOutputs part = RunSimulation(in);
+  EXPECT_EQ(part.result.summary.termination, dem::Termination::kDensity);
+  EXPECT_LT(part.result.summary.final_time_s, 3600.0);
+  EXPECT_GE(part.result.relative_density.value.back(), in.until_density);
+  in.until_density = 1.5;
+  EXPECT_THROW(RunSimulation(in), OptionError);
+}
+
 TEST_F(PipelineCli, SceneFileUnknownKeyIsAnError) {
   std::ofstream(P("s.toml")) << "[simulate]\nintegrator = \"implicit\"\nend_tme_s = 5\n";
   SimulateInputs in;
