@@ -43,7 +43,7 @@ void WriteSimulationCsv(const SimulateOutputs& out, const std::string& dir) {
   }
   WriteFileAtomic(dir + "/particles.csv", p.str());
   WriteFileAtomic(dir + "/contacts.csv", c.str());
-  WriteFileAtomic(dir + "/summary.txt", out.result.summary.BriefReport());
+  WriteFileAtomic(dir + "/summary.txt", out.result.summary.BriefReport() + "\n");
   WriteFileAtomic(dir + "/options.toml", out.options_toml);
 }
 
@@ -112,7 +112,11 @@ void AddSimulateCommand(CLI::App& app, const GlobalFlags& flags, Action* action)
       reporter.Finish();
       if (!csv_dir->empty()) WriteSimulationCsv(out, *csv_dir);
       if (!store_path->empty()) WriteSimulationStore(out, *store_path, *name);
-      if (!flags.quiet) std::fputs(out.result.summary.BriefReport().c_str(), stderr);
+      if (!flags.quiet) {
+        std::string report = out.result.summary.BriefReport();
+        if (report.empty() || report.back() != '\n') report += '\n';
+        std::fputs(report.c_str(), stderr);
+      }
       const auto term = out.result.summary.termination;
       return term == dem::Termination::kEndTime || term == dem::Termination::kStopped ||
                      term == dem::Termination::kDensity
