@@ -32,7 +32,9 @@ std::string DescribeStore(const std::string& path) {
       os << "    " << (s.info.name.empty() ? "scan " + std::to_string(k) : s.info.name) << ": t = " << s.info.time_s
          << " s, T = " << s.info.temperature_K << " K, particles " << s.particles.size() << ", contacts "
          << s.contacts.size() << ", markers " << s.markers.size();
-      if (!std::isnan(s.density_particles)) os << ", density " << s.density_particles;
+      if (!std::isnan(s.density_voxels)) os << ", density (grey levels) " << s.density_voxels;
+      if (!std::isnan(s.density_particles)) os << ", density (spheres) " << s.density_particles;
+      if (!std::isnan(s.coordination_all)) os << ", Z " << s.coordination_all;
       if (!truth) os << (store.HasScanVolume(k) ? ", volume" : ", no volume");
       os << "\n";
     }
