@@ -140,6 +140,8 @@ TEST(IoXdmf, WellFormedAndReferencesExistingDatasets) {
 
 TEST(IoStoreH5py, PythonReadsTheStore) {
   if (std::system("/usr/bin/python3 -c 'import h5py' > /dev/null 2>&1") != 0) {
+    // python3-h5py is in scripts/debian-packages.txt: in CI a missing h5py is a setup failure.
+    if (std::getenv("CI") != nullptr) FAIL() << "/usr/bin/python3 cannot import h5py (CI is set)";
     GTEST_SKIP() << "/usr/bin/python3 cannot import h5py";
   }
   TempDir dir;
