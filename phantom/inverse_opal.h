@@ -15,24 +15,43 @@
 // from the porosity required and the volume of the simulation box"), and Eq. (9) deletes a filler
 // whose centre lies closer than (R_i + R_T,j)(1 - xi) to any template centre (the extracted text
 // drops the operators; "+" is the reading for which "overlapping" holds, the "-" reading keeps
-// fillers that overlap a template and gives 1.6-2.8x Table I). With uniformly distributed centres
-// the expected count is N_fill (1 - excluded volume fraction) (ExpectedInverseOpalCount), with
-// N_fill = 0.62 * 2 sqrt(2) D_T^3 / (pi/6 d_P^3) = 3.349 k^3:
-//   k = 10: 3349 filled -> 744 (Table I 686, +8.4 %)    k = 20: 26793 -> 5330 (4883, +9.2 %)
-//   k = 30: 90428 -> 17231 (16184, +6.5 %)              k = 40: 214347 -> 44331 (41521, +6.8 %)
-// and the generated scenes agree with that expectation to < 1 % (bench_phantom opal K). At k = 30
-// and 40 (xi = 0, so no freedom in xi) Table I is 0.938-0.939 of this count for both k, i.e. the
-// paper's counts correspond to a fill of ~0.58 of the cube rather than 0.62 (0.57-0.58 for all four
-// k); no reading of Eq. (9) alone fits all four (an exclusion radius R_T + c r needs c = 1.18-1.27
-// depending on k). This implementation keeps the paper's text and does not hit Table I within 5 %.
+// fillers that overlap a template and gives 1.6-2.8x Table I).
+//
+// The sample is the cube with free faces (seed 002: "free boundary conditions"; MUSEN's package
+// generator keeps only spheres lying wholly inside the generation volume), so by default only the
+// fillers wholly inside the cube are kept (OpalSampleBoundary::kWhollyInCube); kCentreInCube keeps
+// every filler of the periodic fill, some of which cross the faces. With N_fill = 0.62 * 2 sqrt(2)
+// D_T^3 / (pi/6 d_P^3) = 3.349 k^3 uniformly distributed centres the expected count is N_fill times
+// the kept volume fraction (ExpectedInverseOpalCount); generated scenes (seed 1) agree with it to
+// 1.4 % or better (bench_phantom opal K; 629 / 4869 / 16125 / 42225 kept). Expected counts against
+// Table I (686 / 4883 / 16184 / 41521):
+//   k:                      10            20             30              40
+//   kWhollyInCube:   620 (-9.6 %)  4851 (-0.7 %)  16164 (-0.1 %)  42312 (+1.9 %)
+//   kCentreInCube:   744 (+8.4 %)  5330 (+9.2 %)  17230 (+6.5 %)  44331 (+6.8 %)
+// kWhollyInCube meets the 5 % target for k = 20, 30, 40, not for k = 10 (Table I there needs
+// (R_i + R_T)(1 - xi) with xi ~ 8.5 % instead of 7.5 %). Readings that do worse (docs/performance.md,
+// "Inverse opal"): xi shrinking R_T alone (R_i + R_T (1 - xi)); a wall-bounded fill (not packable
+// without overlaps at 0.62 of a cube 14 diameters wide; with a bulk density of ~0.62 it keeps
+// 5.5-6.3 % more than Table I because of the dense contact layer at the walls); a smaller sample
+// cell (the FCC cube has 1 complete + 12 quarter octahedral voids, not the "eight quarter" of the
+// text).
 #pragma once
 
 #include <cstdint>
+#include <string>
 
 #include "core/particles.h"
 #include "phantom/packing.h"
 
 namespace tomosinter::phantom {
+
+// Which fillers of the fill form the sample after Eq. (9).
+enum class OpalSampleBoundary : std::int32_t {
+  kWhollyInCube = 0,  // only fillers lying wholly inside the cube (free faces; the default)
+  kCentreInCube = 1,  // every filler of the periodic fill (centres in the cube; may cross faces)
+};
+OpalSampleBoundary ParseOpalSampleBoundary(const std::string& name);  // wholly_in_cube|centre_in_cube
+std::string OpalSampleBoundaryName(OpalSampleBoundary b);
 
 struct InverseOpalOptions {
   double template_diameter_m = 1e-6;  // "template_diameter_m": D_T, m, > 0
@@ -40,6 +59,8 @@ struct InverseOpalOptions {
   double fill_density = 0.62;         // "fill_density": relative density of the random fill
   double shrink_xi = 0.075;           // "shrink_xi": xi of Eq. (9), 0 <= xi < 1
   std::int32_t cells_per_axis = 1;    // "cells_per_axis": FCC unit cells along each axis, >= 1
+  // "boundary": wholly_in_cube | centre_in_cube (which fillers form the sample)
+  OpalSampleBoundary boundary = OpalSampleBoundary::kWhollyInCube;
   double fba_tau = 1000.0;            // "fba_tau": FBA damping of the fill (PackingOptions)
   std::int64_t max_iterations = 200000;  // "max_iterations": FBA iteration limit of the fill
   std::uint64_t seed = 1;             // "seed"
@@ -59,7 +80,8 @@ struct InverseOpal {
 
 // Expected number of kept fillers for uniformly distributed centres: n_fill times the volume
 // fraction of the cube outside the union of the exclusion spheres of radius (R_i + R_T)(1 - xi)
-// (nearest-neighbour lens overlaps subtracted; exact while the exclusion spheres overlap only pairwise).
+// (and, for kWhollyInCube, more than R_i from every face). The volume is integrated exactly along
+// z (union of chords) and by the midpoint rule over (x, y) (relative error < 1e-4).
 double ExpectedInverseOpalCount(const InverseOpalOptions& options, double num_filled);
 
 // Builds the scene; throws OptionError for bad options and NumericalError if the fill fails.

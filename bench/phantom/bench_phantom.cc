@@ -3,11 +3,14 @@
 //                                                  stored uint16 scan in slabs (time, peak memory)
 //                                                  and the float solid fraction
 //   bench_phantom packing [DENSITY=0.62]           periodic monodisperse packing of ~2,000 spheres
-//   bench_phantom opal K [SEED=1]                  inverse opal of seed 002 (Table I counts)
+//   bench_phantom opal K [SEED=1] [BOUNDARY=wholly_in_cube]
+//                                                  inverse opal of seed 002 (Table I counts);
+//                                                  K = 0: analytic counts for k = 10..40 only
 //   bench_phantom walled box|cylinder [DIAMETERS=16] [DENSITY=0.58] [SEED=1]
 //                                                  walled monodisperse packing: whole and interior
 //                                                  density (core > 2 diameters from the walls)
 #include <chrono>
+#include <cmath>
 #include <ctime>
 #include <cstdio>
 #include <cstdlib>
@@ -149,21 +152,40 @@ int Walled(const std::string& kind, double diameters, double density, std::uint6
   return 0;
 }
 
-int Opal(double k, std::uint64_t seed) {
+int Opal(double k, std::uint64_t seed, const std::string& boundary) {
   InverseOpalOptions o;
   o.size_ratio_k = k;
   o.shrink_xi = InverseOpalOptions::PaperShrinkFactor(k);
   o.seed = seed;
-  const auto t0 = std::chrono::steady_clock::now();
-  const InverseOpal opal = GenerateInverseOpal(o);
+  o.boundary = ParseOpalSampleBoundary(boundary);
   const double table = k == 10 ? 686 : k == 20 ? 4883 : k == 30 ? 16184 : k == 40 ? 41521 : 0;
+  if (k == 0) {  // analytic expectations only, both sample boundaries, seed 002's four k
+    for (double kk : {10.0, 20.0, 30.0, 40.0}) {
+      o.size_ratio_k = kk;
+      o.shrink_xi = InverseOpalOptions::PaperShrinkFactor(kk);
+      const double t = kk == 10 ? 686 : kk == 20 ? 4883 : kk == 30 ? 16184 : 41521;
+      const double n_fill = std::floor(0.62 * std::pow(std::sqrt(2.0) * kk, 3) / (kPi / 6.0));
+      std::printf("k = %g, xi = %g, %.0f filled:", kk, o.shrink_xi, n_fill);
+      for (OpalSampleBoundary b : {OpalSampleBoundary::kWhollyInCube, OpalSampleBoundary::kCentreInCube}) {
+        o.boundary = b;
+        const double e = ExpectedInverseOpalCount(o, n_fill);
+        std::printf("  %s %.0f (%+.1f %% of Table I %g)", OpalSampleBoundaryName(b).c_str(), e,
+                    100.0 * (e / t - 1.0), t);
+      }
+      std::printf("\n");
+    }
+    return 0;
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::clock_t c0 = std::clock();
+  const InverseOpal opal = GenerateInverseOpal(o);
   const double expected = ExpectedInverseOpalCount(o, double(opal.num_filled));
-  std::printf("inverse opal k = %g, xi = %g: %lld filled, %lld kept; analytic expectation %.0f "
-              "(kept/expected %.4f); seed 002 Table I: %g (kept/table %.3f); %.1f s; %s\n",
-              k, o.shrink_xi, static_cast<long long>(opal.num_filled),
+  std::printf("inverse opal k = %g, xi = %g, %s: %lld filled, %lld kept; analytic expectation %.0f "
+              "(kept/expected %.4f); seed 002 Table I: %g (kept/table %.3f); %.1f s wall, %.1f s CPU; %s\n",
+              k, o.shrink_xi, boundary.c_str(), static_cast<long long>(opal.num_filled),
               static_cast<long long>(opal.filler.size()), expected, opal.filler.size() / expected,
               table, table > 0 ? opal.filler.size() / table : 0.0, Seconds(t0),
-              opal.fill_summary.BriefReport().c_str());
+              double(std::clock() - c0) / CLOCKS_PER_SEC, opal.fill_summary.BriefReport().c_str());
   return 0;
 }
 
@@ -177,11 +199,13 @@ int main(int argc, char** argv) {
     if (what == "walled")
       return Walled(argc > 2 ? argv[2] : "box", argc > 3 ? std::atof(argv[3]) : 16,
                     argc > 4 ? std::atof(argv[4]) : 0.58, argc > 5 ? std::atoll(argv[5]) : 1);
-    if (what == "opal") return Opal(argc > 2 ? std::atof(argv[2]) : 10, argc > 3 ? std::atoll(argv[3]) : 1);
+    if (what == "opal")
+      return Opal(argc > 2 ? std::atof(argv[2]) : 10, argc > 3 ? std::atoll(argv[3]) : 1,
+                  argc > 4 ? argv[4] : "wholly_in_cube");
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_phantom: %s\n", e.what());
     return 1;
   }
-  std::fprintf(stderr, "usage: bench_phantom render [N] [THREADS] | packing [DENSITY] | opal K [SEED] | walled box|cylinder [DIAMETERS] [DENSITY] [SEED]\n");
+  std::fprintf(stderr, "usage: bench_phantom render [N] [THREADS] | packing [DENSITY] | opal K|0 [SEED] [wholly_in_cube|centre_in_cube] | walled box|cylinder [DIAMETERS] [DENSITY] [SEED]\n");
   return 2;
 }

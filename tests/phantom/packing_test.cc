@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -20,8 +21,12 @@ namespace {
 // The acceptance: residual overlaps below 1e-3 R.
 constexpr double kOverlapTol = 1e-3;
 
+// One thread for the small test packings: with several threads on a shared, loaded machine they spend
+// most of their CPU time in OpenMP barriers (k = 6 opal fill: 0.4 s CPU on one thread, 5.3 s on two).
+// DeterministicForSeedAndThreads checks that the thread count does not change the result.
 PackingOptions SmallPeriodic(double density) {
   PackingOptions o;
+  o.num_threads = 1;
   o.container = ContainerKind::kPeriodicBox;
   o.box_size_m = Vec3::Constant(110e-6);
   o.sizes.mean_radius_m = 10e-6;
@@ -82,6 +87,7 @@ TEST(PhantomPacking, BoxAndCylinderWallsInteriorReachesRandomPacking) {
     o.cylinder_height_m = 240e-6;
     o.target_density = 0.57;
     o.seed = 9;
+    o.num_threads = 1;  // see SmallPeriodic
     PackingSummary s;
     const ParticleSet p = GeneratePacking(o, &s);
     EXPECT_TRUE(s.converged) << ContainerKindName(kind) << ": " << s.BriefReport();
@@ -221,6 +227,7 @@ TEST(PhantomPacking, DeterministicForSeedAndThreads) {
   ASSERT_EQ(a.size(), b.size());
   for (std::int64_t i = 0; i < a.size(); ++i) ASSERT_EQ(a.position_m[i], b.position_m[i]);
   o.seed = 6;
+  o.num_threads = 1;
   const ParticleSet c = GeneratePacking(o);
   EXPECT_NE(a.position_m[0], c.position_m[0]);
 }
@@ -253,44 +260,63 @@ TEST(PhantomPacking, RejectsBadOptions) {
   EXPECT_THROW(GeneratePacking(o), NumericalError);
 }
 
-TEST(PhantomInverseOpal, ExpectedCountAgainstMonteCarlo) {
-  // The analytic kept fraction (exclusion spheres minus nearest-neighbour lenses) against uniform
-  // points in the unit cell tested by Eq. (9) against the 14 template centres.
-  const double a = std::sqrt(2.0);
+// FCC template centres in [0, nc a]^3: the points a/2 (i, j, l) with i + j + l even.
+std::vector<Vec3> TemplateCentres(double a, int nc) {
   std::vector<Vec3> t;
-  for (int z = 0; z <= 1; ++z)
-    for (int y = 0; y <= 1; ++y)
-      for (int x = 0; x <= 1; ++x) t.push_back(a * Vec3(x, y, z));
-  for (int ax = 0; ax < 3; ++ax)
-    for (int side = 0; side <= 1; ++side) {
-      Vec3 c = Vec3::Constant(0.5 * a);
-      c[ax] = side * a;
-      t.push_back(c);
-    }
-  for (const auto& [k, xi] : {std::pair{10.0, 0.075}, std::pair{20.0, 0.02}, std::pair{40.0, 0.0}}) {
+  for (int l = 0; l <= 2 * nc; ++l)
+    for (int j = 0; j <= 2 * nc; ++j)
+      for (int i = 0; i <= 2 * nc; ++i)
+        if ((i + j + l) % 2 == 0) t.push_back(0.5 * a * Vec3(i, j, l));
+  return t;
+}
+
+TEST(PhantomInverseOpal, ExpectedCountAgainstMonteCarloAndClosedForm) {
+  // The kept fraction of ExpectedInverseOpalCount against uniform points in the cube tested by
+  // Eq. (9) against the template centres (and, for wholly_in_cube, the face margin R_i), for one
+  // and two cells per axis; the centre_in_cube fraction also against the closed form (exclusion
+  // spheres minus nearest-neighbour lenses, exact while they overlap only pairwise).
+  const double a = std::sqrt(2.0);
+  for (const auto& [k, xi, nc] : {std::tuple{10.0, 0.075, 1}, std::tuple{20.0, 0.02, 1},
+                                  std::tuple{40.0, 0.0, 1}, std::tuple{6.0, 0.075, 2}}) {
+    const std::vector<Vec3> t = TemplateCentres(a, nc);
     InverseOpalOptions o;
     o.template_diameter_m = 1.0;
     o.size_ratio_k = k;
     o.shrink_xi = xi;
-    const double rex = (0.5 + 0.5 / k) * (1 - xi);
+    o.cells_per_axis = nc;
+    const double r = 0.5 / k, rex = (0.5 + r) * (1 - xi), edge = nc * a;
     Rng rng(11);
-    constexpr int kN = 400000;
-    int kept = 0;
+    constexpr int kN = 300000;
+    int kept_centre = 0, kept_wholly = 0;
     for (int n = 0; n < kN; ++n) {
-      const Vec3 p(rng.Uniform(0, a), rng.Uniform(0, a), rng.Uniform(0, a));
+      const Vec3 p(rng.Uniform(0, edge), rng.Uniform(0, edge), rng.Uniform(0, edge));
       bool free = true;
       for (const Vec3& c : t) free = free && (p - c).squaredNorm() >= rex * rex;
-      kept += free ? 1 : 0;
+      kept_centre += free ? 1 : 0;
+      kept_wholly += free && (p.array() >= r).all() && (p.array() <= edge - r).all() ? 1 : 0;
     }
-    const double f = double(kept) / kN, se = std::sqrt(f * (1 - f) / kN);
-    EXPECT_NEAR(ExpectedInverseOpalCount(o, 1.0), f, 5 * se) << "k = " << k;
+    for (const auto& [boundary, kept] : {std::pair{OpalSampleBoundary::kCentreInCube, kept_centre},
+                                         std::pair{OpalSampleBoundary::kWhollyInCube, kept_wholly}}) {
+      o.boundary = boundary;
+      const double f = double(kept) / kN, se = std::sqrt(f * (1 - f) / kN);
+      EXPECT_NEAR(ExpectedInverseOpalCount(o, 1.0), f, 5 * se)
+          << "k = " << k << ", " << OpalSampleBoundaryName(boundary) << ", cells " << nc;
+    }
+    // 4 lattice points per cell; 6 nearest-neighbour lenses (at distance D_T = 1) per point.
+    double excluded = 4.0 * 4.0 / 3.0 * kPi * rex * rex * rex;
+    if (2.0 * rex > 1.0) excluded -= 4.0 * 6.0 * kPi * (4.0 * rex + 1.0) * std::pow(2.0 * rex - 1.0, 2) / 12.0;
+    const double closed = 1.0 - excluded / (a * a * a);
+    o.boundary = OpalSampleBoundary::kCentreInCube;
+    EXPECT_NEAR(ExpectedInverseOpalCount(o, 1.0) / closed, 1.0, 1e-4) << "k = " << k;
   }
 }
 
 TEST(PhantomInverseOpal, TemplateLatticeAndEq9) {
   InverseOpalOptions o;
+  o.num_threads = 1;  // see SmallPeriodic
   o.size_ratio_k = 10;
   o.shrink_xi = InverseOpalOptions::PaperShrinkFactor(10);
+  EXPECT_EQ(o.boundary, OpalSampleBoundary::kWhollyInCube);  // the sample's free faces (the default)
   const InverseOpal opal = GenerateInverseOpal(o);
   EXPECT_NEAR(opal.cube_edge_m, std::sqrt(2.0) * 1e-6, 1e-18);
   EXPECT_EQ(opal.templates.size(), 14);  // 8 corners + 6 face centres
@@ -300,18 +326,64 @@ TEST(PhantomInverseOpal, TemplateLatticeAndEq9) {
     for (std::int64_t j = i + 1; j < opal.templates.size(); ++j)
       dmin = std::min(dmin, (opal.templates.position_m[i] - opal.templates.position_m[j]).norm());
   EXPECT_NEAR(dmin, 1e-6, 1e-15);
-  // Every kept filler satisfies Eq. (9) with respect to every template.
-  for (std::int64_t i = 0; i < opal.filler.size(); ++i)
+  // Every kept filler satisfies Eq. (9) with respect to every template and lies wholly in the cube.
+  for (std::int64_t i = 0; i < opal.filler.size(); ++i) {
+    const Vec3& x = opal.filler.position_m[i];
+    const double r = opal.filler.radius_m[i];
+    ASSERT_TRUE((x.array() >= r).all() && (x.array() <= opal.cube_edge_m - r).all()) << i;
     for (std::int64_t j = 0; j < opal.templates.size(); ++j)
-      ASSERT_GE((opal.filler.position_m[i] - opal.templates.position_m[j]).norm(),
-                (opal.filler.radius_m[i] + 0.5e-6) * (1 - o.shrink_xi));
+      ASSERT_GE((x - opal.templates.position_m[j]).norm(), (r + 0.5e-6) * (1 - o.shrink_xi));
+  }
   EXPECT_NEAR(opal.fill_summary.density, 0.62, 1e-12);
   EXPECT_LT(opal.fill_summary.max_overlap_rel, kOverlapTol);
   // The count follows the excluded-volume expectation for a homogeneous fill (binomial scatter
-  // sqrt(N) ~ 27 at k = 10, and the fill's short-range order): within 5 %.
+  // sqrt(N) ~ 25 at k = 10, less for the fill's short-range order): within 3 %.
   const double expected = ExpectedInverseOpalCount(o, double(opal.num_filled));
   EXPECT_NEAR(double(opal.filler.size()) / expected, 1.0, 0.03)
       << opal.filler.size() << " kept of " << opal.num_filled << ", expected " << expected;
+}
+
+TEST(PhantomInverseOpal, WhollyInCubeDropsExactlyTheFillersCrossingAFace) {
+  // The same seed gives the same fill, so the two sample boundaries differ only by the fillers that
+  // cross a face of the cube.
+  InverseOpalOptions o;
+  o.num_threads = 1;  // see SmallPeriodic
+  o.size_ratio_k = 6;
+  o.shrink_xi = 0.075;
+  o.boundary = OpalSampleBoundary::kCentreInCube;
+  const InverseOpal centre = GenerateInverseOpal(o);
+  o.boundary = OpalSampleBoundary::kWhollyInCube;
+  const InverseOpal wholly = GenerateInverseOpal(o);
+  ASSERT_EQ(centre.num_filled, wholly.num_filled);
+  std::int64_t j = 0, crossing = 0;
+  for (std::int64_t i = 0; i < centre.filler.size(); ++i) {
+    const Vec3& x = centre.filler.position_m[i];
+    const double r = centre.filler.radius_m[i];
+    const bool inside = (x.array() >= r).all() && (x.array() <= centre.cube_edge_m - r).all();
+    if (!inside) {
+      ++crossing;
+      continue;
+    }
+    ASSERT_LT(j, wholly.filler.size());
+    EXPECT_EQ(wholly.filler.id[j], centre.filler.id[i]);
+    EXPECT_EQ(wholly.filler.position_m[j], x);
+    ++j;
+  }
+  EXPECT_EQ(j, wholly.filler.size());
+  EXPECT_GT(crossing, 0);
+  EXPECT_EQ(ParseOpalSampleBoundary("centre_in_cube"), OpalSampleBoundary::kCentreInCube);
+  EXPECT_EQ(ParseOpalSampleBoundary(OpalSampleBoundaryName(OpalSampleBoundary::kWhollyInCube)),
+            OpalSampleBoundary::kWhollyInCube);
+  EXPECT_THROW(ParseOpalSampleBoundary("walls"), OptionError);
+  InverseOpalOptions bad;
+  bad.boundary = static_cast<OpalSampleBoundary>(7);
+  EXPECT_THROW(ExpectedInverseOpalCount(bad, 1.0), OptionError);
+  bad = InverseOpalOptions{};
+  bad.shrink_xi = 1.0;
+  EXPECT_THROW(GenerateInverseOpal(bad), OptionError);
+  bad = InverseOpalOptions{};
+  bad.size_ratio_k = 1.5;
+  EXPECT_THROW(GenerateInverseOpal(bad), OptionError);
 }
 
 }  // namespace
