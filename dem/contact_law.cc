@@ -315,7 +315,8 @@ double ContactLaw::EquivalentRadius(double r_i, double r_j, bool i_s, bool j_s) 
 
 void ContactLaw::Evaluate(const ContactInput& in, ContactResponse* out) const {
   *out = ContactResponse{};
-  out->equilibrium = in.neck_radius_m >= cutoff_->EquilibriumNeckRadius(in);
+  out->equilibrium_neck_m = cutoff_->EquilibriumNeckRadius(in);
+  out->equilibrium = in.neck_radius_m >= out->equilibrium_neck_m;
   normal_->Evaluate(in, out);
   tangential_->Evaluate(in, out);
 }

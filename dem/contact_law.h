@@ -15,6 +15,7 @@
 #pragma once
 
 #include <functional>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -58,7 +59,14 @@ struct ContactResponse {
   double c_t = 0.0;              // tangential viscosity, N s/m
   double k_n = 0.0;              // elastic normal stiffness dF_n/dh, N/m (0 for viscous laws)
   bool equilibrium = false;      // the dihedral cut-off dropped the sintering term
+  double equilibrium_neck_m = std::numeric_limits<double>::infinity();  // a_eq of the cut-off (inf: none)
 };
+
+// Every registered viscous law has c_n ~ a^4 (seed 001 Eq. 1) and c_t ~ a^2 (seed 001 Eq. 2) at fixed
+// R and Delta_b; the implicit integrator relies on this to integrate them over a step's change of a^2
+// (Network::TravelAverage). A new viscous sub-model with another neck dependence must say so there.
+inline constexpr int kNormalViscosityNeckPower = 4;
+inline constexpr int kTangentialViscosityNeckPower = 2;
 
 // Force on i for relative velocity v_rel: f_i = -F_n n + F_t (PHYSICS.md); force on j is -f_i,
 // torques c_i x f_i on i and c_j x (-f_i) on j.

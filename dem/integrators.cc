@@ -8,17 +8,11 @@
 #include "core/units.h"
 #include "dem/periodic_box.h"
 
-#include <Eigen/SparseCholesky>
-#ifdef TOMOSINTER_HAVE_CHOLMOD
-#include <Eigen/CholmodSupport>
-#endif
-
 namespace tomosinter::dem {
 
 namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kGapOvershootFrac = 1e-3;
-// Up to this many particles the implicit system is solved by sparse LDL^T instead of CG.
 
 Eigen::VectorXd PackVelocities(const DemState& s) {
   Eigen::VectorXd u(6 * s.size());
@@ -90,50 +84,38 @@ class ImplicitIntegrator : public Integrator {
                                        c_.reference_material, true);
     const std::vector<char> fixed = FixedMask(*s);
     const Eigen::VectorXd u_old = PackVelocities(*s);
-    Eigen::VectorXd u, b, rhs;
-    double d_lin = s->next_step, d_theta = 0.0;
-    const Vec3 box_rate_old = s->box_rate;
-    for (int attempt = 0; attempt < 4; ++attempt) {
-      c_.network->Evaluate(s, deltas, d_lin, {});
-      bool elastic = false;
-      for (const ContactTerm& t : c_.network->terms()) elastic = elastic || t.k_n > 0.0;
-      // Pseudo-inertia R = lambda M with lambda = eps tr(diag K)/tr(M): depends on geometry only, so
-      // the trajectory in theta stays independent of Delta_b (time-scaling property).
-      std::vector<Mat6> blocks;
-      c_.network->DiagonalBlocks(&blocks);
-      double tr_k = 0.0, tr_m = 0.0;
-      for (std::int64_t p = 0; p < s->size(); ++p) {
-        tr_k += blocks[p].trace();
-        tr_m += 3.0 * (mass[p] + inertia[p]);
+    Eigen::VectorXd u, rhs;
+    std::vector<double> reg_m, reg_i;
+    double d_theta = 0.0;
+    if (!s->periodic() && o.implicit_necks == "travel") {
+      d_theta = TravelAveragedStep(s, deltas, mass, inertia, fixed, u_old, theta_target - s->reduced_time, &u, &st);
+    } else {
+      // Lagged coefficients (implicit_necks = lagged, and always in a periodic cell): those of the
+      // step's start (backward Euler, geometry and necks lagged) and the lagged-coefficient step
+      // control. The travel average in a cell needs the Newton correction in the cell-strain rows
+      // too, which SolvePeriodicBox does not take.
+      double d_lin = s->next_step;
+      const Vec3 box_rate_old = s->box_rate;
+      for (int attempt = 0; attempt < 4; ++attempt) {
+        const bool elastic = Assemble(s, deltas, mass, inertia, u_old, d_lin, &reg_m, &reg_i, &rhs);
+        u = u_old;
+        if (s->periodic()) {  // the cell's strain rate is an extra unknown (dem/periodic_box.h)
+          st.cg_iterations += SolvePeriodicBox(*c_.network, s, reg_m, reg_i, fixed, rhs, box_rate_old,
+                                               o.cg_tolerance, o.cg_max_iterations, &u, &st.cg_residual);
+          ++st.solves;
+        } else {
+          SolveFree(reg_m, reg_i, fixed, rhs, &u, &st);
+        }
+        const double rate = c_.network->MaxRelativeRate(*s, u, o.implicit_tolerance);
+        double d_acc = rate > 0.0 ? o.implicit_tolerance / rate : kInf;
+        d_acc = std::min(d_acc, c_.network->GapClosingLimit(*s, u, kGapOvershootFrac));
+        if (s->next_step > 0.0) d_acc = std::min(d_acc, 2.0 * s->next_step);
+        d_theta = std::min(d_acc, theta_target - s->reduced_time);
+        s->next_step = std::isfinite(d_acc) ? d_acc : 0.0;
+        // Elastic contacts are linearised with the step: re-solve when it changed noticeably.
+        if (!elastic || std::abs(d_theta - d_lin) <= 0.2 * d_theta) break;
+        d_lin = d_theta;
       }
-      const double lambda = tr_k > 0.0 ? o.implicit_regulariser * tr_k / tr_m : 1.0;
-      std::vector<double> reg_m(s->size()), reg_i(s->size());
-      for (std::int64_t p = 0; p < s->size(); ++p) { reg_m[p] = lambda * mass[p]; reg_i[p] = lambda * inertia[p]; }
-      c_.network->StaticForce(&b);
-      rhs = b;
-      for (std::int64_t p = 0; p < s->size(); ++p) {
-        rhs.segment<3>(6 * p) += reg_m[p] * u_old.segment<3>(6 * p);
-        rhs.segment<3>(6 * p + 3) += reg_i[p] * u_old.segment<3>(6 * p + 3);
-      }
-      u = u_old;
-      if (s->periodic()) {  // the cell's strain rate is an extra unknown (dem/periodic_box.h)
-        st.cg_iterations += SolvePeriodicBox(*c_.network, s, reg_m, reg_i, fixed, rhs, box_rate_old,
-                                             o.cg_tolerance, o.cg_max_iterations, &u, &st.cg_residual);
-      } else {
-        Eigen::MatrixXd x = u;
-        st.cg_iterations += SolveViscousNetwork(*c_.network, reg_m, reg_i, fixed, rhs, o.cg_tolerance,
-                                                o.cg_max_iterations, &x, &st.cg_residual, &factor_);
-        u = x.col(0);
-      }
-      const double rate = c_.network->MaxRelativeRate(*s, u, o.implicit_tolerance);
-      double d_acc = rate > 0.0 ? o.implicit_tolerance / rate : kInf;
-      d_acc = std::min(d_acc, c_.network->GapClosingLimit(*s, u, kGapOvershootFrac));
-      if (s->next_step > 0.0) d_acc = std::min(d_acc, 2.0 * s->next_step);
-      d_theta = std::min(d_acc, theta_target - s->reduced_time);
-      s->next_step = std::isfinite(d_acc) ? d_acc : 0.0;
-      // Elastic contacts are linearised with the step: re-solve when it changed noticeably.
-      if (!elastic || std::abs(d_theta - d_lin) <= 0.2 * d_theta) break;
-      d_lin = d_theta;
     }
     Advance(s, u, d_theta);
     AdvanceBox(s, d_theta);  // periodic cell: L (1 + e dtheta), centres wrapped
@@ -150,8 +132,149 @@ class ImplicitIntegrator : public Integrator {
   }
 
  private:
+  // Evaluates the network (elastic laws linearised with `d_lin`) and the pseudo-inertia R = lambda M,
+  // lambda = eps tr(diag K)/tr(M), which depends on geometry only, so the trajectory in theta stays
+  // independent of Delta_b (time-scaling property); *rhs = b + R u_old. Returns whether any contact
+  // is elastic.
+  bool Assemble(DemState* s, const std::vector<double>& deltas, const std::vector<double>& mass,
+                const std::vector<double>& inertia, const Eigen::VectorXd& u_old, double d_lin,
+                std::vector<double>* reg_m, std::vector<double>* reg_i, Eigen::VectorXd* rhs) {
+    c_.network->Evaluate(s, deltas, d_lin, {});
+    bool elastic = false;
+    for (const ContactTerm& t : c_.network->terms()) elastic = elastic || t.k_n > 0.0;
+    std::vector<Mat6> blocks;
+    c_.network->DiagonalBlocks(&blocks);
+    double tr_k = 0.0, tr_m = 0.0;
+    for (std::int64_t p = 0; p < s->size(); ++p) {
+      tr_k += blocks[p].trace();
+      tr_m += 3.0 * (mass[p] + inertia[p]);
+    }
+    const double lambda = tr_k > 0.0 ? c_.options->implicit_regulariser * tr_k / tr_m : 1.0;
+    reg_m->resize(s->size());
+    reg_i->resize(s->size());
+    for (std::int64_t p = 0; p < s->size(); ++p) { (*reg_m)[p] = lambda * mass[p]; (*reg_i)[p] = lambda * inertia[p]; }
+    c_.network->StaticForce(rhs);
+    for (std::int64_t p = 0; p < s->size(); ++p) {
+      rhs->segment<3>(6 * p) += (*reg_m)[p] * u_old.segment<3>(6 * p);
+      rhs->segment<3>(6 * p + 3) += (*reg_i)[p] * u_old.segment<3>(6 * p + 3);
+    }
+    return elastic;
+  }
+
+  // (R + K) u = rhs with the network's current coefficients, warm-started from *u.
+  void SolveFree(const std::vector<double>& reg_m, const std::vector<double>& reg_i, const std::vector<char>& fixed,
+                 const Eigen::VectorXd& rhs, Eigen::VectorXd* u, StepStats* st) {
+    const SimulationOptions& o = *c_.options;
+    Eigen::MatrixXd x = *u;
+    st->cg_iterations += SolveViscousNetwork(*c_.network, reg_m, reg_i, fixed, rhs, o.cg_tolerance,
+                                             o.cg_max_iterations, &x, &st->cg_residual, &factor_);
+    ++st->solves;
+    *u = x.col(0);
+  }
+
+  // Largest step the solution u allows: force change and normal turn (Network::MaxRelativeRate; the
+  // normal viscous force exempt when `integrated`) and gap closing.
+  double StepLimit(const DemState& s, const Eigen::VectorXd& u, bool integrated) const {
+    const double tol = c_.options->implicit_tolerance;
+    const double rate = c_.network->MaxRelativeRate(s, u, tol, integrated);
+    return std::min(rate > 0.0 ? tol / rate : kInf, c_.network->GapClosingLimit(s, u, kGapOvershootFrac));
+  }
+
+  // Newton iteration for the step's velocities at step d with the travel-averaged coefficients: with
+  // G(u) = K_mean(u) u the step's mean viscous force (Network::TravelAverage), solve
+  // (R + K_tan) u_new = rhs + (K_tan - K_mean) u. The normal part of K_tan is the exact derivative,
+  // the tangential part is a fixed point (c_t's weak dependence on V_n), so convergence is quadratic
+  // for normal-dominated steps. Each iteration is one solve warm-started from the last (stale factor
+  // above the direct range). Returns false when not converged in kNewtonMaxIterations.
+  bool NewtonSolve(const DemState& s, const std::vector<double>& reg_m, const std::vector<double>& reg_i,
+                   const std::vector<char>& fixed, const Eigen::VectorXd& rhs, double d, Eigen::VectorXd* u,
+                   StepStats* st) {
+    Network& net = *c_.network;
+    Eigen::VectorXd k_mean_u, k_tan_u;
+    for (int it = 0; it < kNewtonMaxIterations; ++it) {
+      net.TravelAverage(s, *u, d, false);
+      net.Multiply(*u, &k_mean_u);
+      net.TravelAverage(s, *u, d, true);
+      net.Multiply(*u, &k_tan_u);
+      Eigen::VectorXd next = *u;
+      SolveFree(reg_m, reg_i, fixed, rhs + k_tan_u - k_mean_u, &next, st);
+      const double change = std::sqrt(DeterministicDot(next - *u, next - *u));
+      const double size = std::sqrt(DeterministicDot(next, next));
+      *u = next;
+      if (change <= kNewtonTolerance * size) {
+        net.TravelAverage(s, *u, d, false);
+        return true;
+      }
+    }
+    return false;
+  }
+
+  // Free boundaries: the step with the viscous coefficients integrated over its own travel
+  // (Network::TravelAverage), a free pair exact at any step. The trial step is the previous step's
+  // proposal (at most twice the last accepted step); a solution that violates the step control
+  // (Network::MaxRelativeRate with the normal viscous force exempt, gap closing) is redone at 0.95 of
+  // the limit it implies, a Newton failure at half the step. Without a proposal (first step), the
+  // backward-Euler solve with the start-of-step coefficients and the lagged control give the trial.
+  // Returns the step; *u the step's velocities.
+  double TravelAveragedStep(DemState* s, const std::vector<double>& deltas, const std::vector<double>& mass,
+                            const std::vector<double>& inertia, const std::vector<char>& fixed,
+                            const Eigen::VectorXd& u_old, double remaining, Eigen::VectorXd* u, StepStats* st) {
+    std::vector<double> reg_m, reg_i;
+    Eigen::VectorXd rhs;
+    double proposal = s->next_step;
+    if (!(proposal > 0.0)) {
+      Assemble(s, deltas, mass, inertia, u_old, 0.0, &reg_m, &reg_i, &rhs);
+      *u = u_old;
+      SolveFree(reg_m, reg_i, fixed, rhs, u, st);
+      proposal = std::min(StepLimit(*s, *u, false), remaining);
+    }
+    double d_prev = 0.0, limit_prev = 0.0;  // the last rejected trial and the limit it implied
+    for (int attempt = 0;; ++attempt) {
+      const double d = std::min(proposal, remaining);
+      Assemble(s, deltas, mass, inertia, u_old, d, &reg_m, &reg_i, &rhs);
+      if (attempt == 0) *u = u_old;  // a redone step starts from the last iterate
+      const bool converged = NewtonSolve(*s, reg_m, reg_i, fixed, rhs, d, u, st);
+      const double limit = converged ? StepLimit(*s, *u, true) : 0.0;
+      if (converged && (d <= limit || attempt + 1 >= kMaxStepAttempts)) {
+        s->next_step = std::min(limit, 2.0 * proposal);
+        return d;
+      }
+      if (attempt + 1 >= kMaxStepAttempts)
+        throw NumericalError("implicit step: the travel-averaged Newton iteration did not converge in " +
+                             std::to_string(kNewtonMaxIterations) + " iterations at step " +
+                             internal::ToString(d) + " (reduced time) after " + std::to_string(attempt + 1) +
+                             " halvings");
+      ++st->rejections;
+      if (!converged) {
+        proposal = 0.5 * d;
+        d_prev = 0.0;
+        continue;
+      }
+      // The limit grows with the trial step where young necks limit it (a longer step averages their
+      // viscosity over more growth), so 0.95 limit can still be too long: with two rejected trials,
+      // the fixed point limit(d) = d of ln limit = c + b ln d, kept within [0.1, 0.95] of the limit.
+      proposal = 0.95 * limit;
+      if (d_prev > 0.0 && d_prev != d && limit_prev > 0.0) {
+        const double b = std::log(limit / limit_prev) / std::log(d / d_prev);
+        if (b < 0.9) {
+          const double fixed_point = std::exp((std::log(limit) - b * std::log(d)) / (1.0 - b));
+          proposal = std::clamp(0.95 * fixed_point, 0.1 * limit, 0.95 * limit);
+        }
+      }
+      d_prev = d;
+      limit_prev = limit;
+    }
+  }
+
+  static constexpr int kNewtonMaxIterations = 30;
+  static constexpr double kNewtonTolerance = 1e-6;  // relative change of u (the iterate after it is ~1e-12)
+  static constexpr int kMaxStepAttempts = 12;
+
   IntegratorContext c_;
   ViscousFactorCache factor_;  // stale-factor CG preconditioner, kept across steps
+
+ public:
+  LinearSolverStats solver_stats() const override { return factor_.stats; }
 };
 
 class ExplicitIntegrator : public Integrator {
@@ -267,136 +390,6 @@ class ExplicitIntegrator : public Integrator {
   IntegratorContext c_;
 };
 
-
-// y = (R + K) x with fixed particles' rows zeroed.
-void ApplyRegularised(const Network& net, const std::vector<double>& reg_m, const std::vector<double>& reg_i,
-                      const std::vector<char>& fixed, const Eigen::VectorXd& x, Eigen::VectorXd* y) {
-  const std::int64_t n = net.num_particles();
-  net.Multiply(x, y);
-#pragma omp parallel for schedule(static) if (n > kParallelMin)
-  for (std::int64_t p = 0; p < n; ++p) {
-    y->segment<3>(6 * p) += reg_m[p] * x.segment<3>(6 * p);
-    y->segment<3>(6 * p + 3) += reg_i[p] * x.segment<3>(6 * p + 3);
-    if (fixed[p]) y->segment<6>(6 * p).setZero();
-  }
-}
-
-void MaskFixed(const std::vector<char>& fixed, Eigen::VectorXd* x) {
-  for (std::size_t p = 0; p < fixed.size(); ++p)
-    if (fixed[p]) x->segment<6>(6 * p).setZero();
-}
-
-// rhs = rhs0 and *u with the fixed particles' entries zeroed; returns ||rhs|| (0: *u = 0, *residual = 0).
-double MaskedProblem(const std::vector<char>& fixed, const Eigen::VectorXd& rhs0, Eigen::VectorXd* rhs,
-                     Eigen::VectorXd* u, double* residual) {
-  *rhs = rhs0;
-  MaskFixed(fixed, rhs);
-  MaskFixed(fixed, u);
-  const double b_norm = std::sqrt(DeterministicDot(*rhs, *rhs));
-  if (b_norm == 0.0) {
-    u->setZero();
-    *residual = 0.0;
-  }
-  return b_norm;
-}
-
-// Preconditioned CG on a masked right-hand side from the masked start *u; stops at max_it without
-// throwing. Returns iterations; *rel is the final relative residual, *converged whether it met tol.
-template <typename Apply, typename Precondition>
-int PreconditionedCG(const Apply& apply, const Precondition& precondition, const Eigen::VectorXd& rhs,
-                     double b_norm, double tol, int max_it, Eigen::VectorXd* u, double* rel, bool* converged) {
-  Eigen::VectorXd r, z, p, ap;
-  apply(*u, &ap);
-  r = rhs - ap;
-  precondition(r, &z);
-  p = z;
-  double rz = DeterministicDot(r, z);
-  double r_norm = std::sqrt(DeterministicDot(r, r));
-  int it = 0;
-  while (r_norm > tol * b_norm && it < max_it) {
-    apply(p, &ap);
-    const double pap = DeterministicDot(p, ap);
-    if (!(pap > 0.0))
-      throw NumericalError("implicit step: CG met a non-positive curvature p^T A p = " +
-                           internal::ToString(pap) + " (singular viscous network)");
-    const double alpha = rz / pap;
-    *u += alpha * p;
-    r -= alpha * ap;
-    precondition(r, &z);
-    const double rz_new = DeterministicDot(r, z);
-    p = z + (rz_new / rz) * p;
-    rz = rz_new;
-    r_norm = std::sqrt(DeterministicDot(r, r));
-    ++it;
-  }
-  *rel = r_norm / b_norm;
-  *converged = r_norm <= tol * b_norm;
-  return it;
-}
-
-[[noreturn]] void ThrowNotConverged(int max_it, double rel, double tol) {
-  throw NumericalError("implicit step: CG did not converge in " + std::to_string(max_it) +
-                       " iterations (relative residual " + internal::ToString(rel) + " > cg_tolerance " +
-                       internal::ToString(tol) + ")");
-}
-
-template <typename Solver>
-void Factorise(const Network& net, const std::vector<double>& reg_m, const std::vector<double>& reg_i,
-               const std::vector<char>& fixed, Solver* solver) {
-  Eigen::SparseMatrix<double> a;
-  net.AssembleSparse(reg_m, reg_i, fixed, &a);
-  solver->compute(a);
-  if (solver->info() != Eigen::Success)
-    throw NumericalError("implicit step: sparse Cholesky factorisation of the viscous network failed");
-}
-
-}  // namespace
-
-struct ViscousFactorCache::Factor {
-#ifdef TOMOSINTER_HAVE_CHOLMOD
-  Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>> solver;
-#else
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver;
-#endif
-};
-ViscousFactorCache::ViscousFactorCache() = default;
-ViscousFactorCache::~ViscousFactorCache() = default;
-
-namespace {
-
-// CG preconditioned by the cached (possibly stale) factor; see ViscousFactorCache for the policy.
-int SolveStaleFactorCG(const Network& net, const std::vector<double>& reg_m, const std::vector<double>& reg_i,
-                       const std::vector<char>& fixed, const Eigen::VectorXd& rhs0, double tol, int max_it,
-                       ViscousFactorCache* cache, Eigen::VectorXd* u, double* residual) {
-  Eigen::VectorXd rhs;
-  const double b_norm = MaskedProblem(fixed, rhs0, &rhs, u, residual);
-  if (b_norm == 0.0) return 0;
-  auto apply = [&](const Eigen::VectorXd& x, Eigen::VectorXd* y) { ApplyRegularised(net, reg_m, reg_i, fixed, x, y); };
-  auto precondition = [&](const Eigen::VectorXd& r, Eigen::VectorXd* z) { *z = cache->factor->solver.solve(r); };
-  bool fresh = cache->factor == nullptr || cache->fixed != fixed || cache->last_iterations > kRefactorIterations;
-  auto refactor = [&] {
-    cache->factor.reset();  // free the old factor before the new one is built
-    cache->factor = std::make_unique<ViscousFactorCache::Factor>();
-    Factorise(net, reg_m, reg_i, fixed, &cache->factor->solver);
-    cache->fixed = fixed;
-    ++cache->factorisations;
-    fresh = true;
-  };
-  if (fresh) refactor();
-  bool converged = false;
-  int it = PreconditionedCG(apply, precondition, rhs, b_norm, tol, fresh ? max_it : std::min(max_it, kStaleMaxIterations),
-                            u, residual, &converged);
-  int last = it;
-  if (!converged && !fresh && it < max_it) {  // the stale factor no longer fits: refactorise, go on from *u
-    refactor();
-    last = PreconditionedCG(apply, precondition, rhs, b_norm, tol, max_it - it, u, residual, &converged);
-    it += last;
-  }
-  if (!converged) ThrowNotConverged(max_it, *residual, tol);
-  cache->last_iterations = last;
-  return it;
-}
-
 }  // namespace
 
 void ParticleMasses(const DemState& s, const std::vector<Material>& materials, std::vector<double>* mass,
@@ -408,66 +401,6 @@ void ParticleMasses(const DemState& s, const std::vector<Material>& materials, s
     (*mass)[p] = materials[s.material[p]].density * 4.0 / 3.0 * kPi * r * r * r;
     (*inertia)[p] = 0.4 * (*mass)[p] * r * r;
   }
-}
-
-int SolveViscousNetwork(const Network& net, const std::vector<double>& reg_m,
-                        const std::vector<double>& reg_i, const std::vector<char>& fixed,
-                        const Eigen::MatrixXd& rhs0, double tol, int max_it, Eigen::MatrixXd* x,
-                        double* residual, ViscousFactorCache* cache) {
-  const std::int64_t n = net.num_particles();
-  *residual = 0.0;
-  if (n <= kDirectSolveMaxParticles) {  // small systems: sparse LDL^T (exact, deterministic)
-    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt;
-    Factorise(net, reg_m, reg_i, fixed, &ldlt);
-    Eigen::MatrixXd rhs = rhs0;
-    for (std::int64_t p = 0; p < n; ++p)
-      if (fixed[p]) rhs.middleRows<6>(6 * p).setZero();
-    *x = ldlt.solve(rhs);
-    return 1;
-  }
-  int iterations = 0;
-  for (Eigen::Index c = 0; c < rhs0.cols(); ++c) {
-    Eigen::VectorXd col = x->col(c);
-    double res = 0.0;
-    if (rhs0.col(c).squaredNorm() > 0.0 && cache != nullptr)
-      iterations += SolveStaleFactorCG(net, reg_m, reg_i, fixed, rhs0.col(c), tol, max_it, cache, &col, &res);
-    else if (rhs0.col(c).squaredNorm() > 0.0)
-      iterations += SolveBlockJacobiCG(net, reg_m, reg_i, fixed, rhs0.col(c), tol, max_it, &col, &res);
-    else
-      col.setZero();
-    x->col(c) = col;
-    *residual = std::max(*residual, res);
-  }
-  return iterations;
-}
-
-int SolveBlockJacobiCG(const Network& net, const std::vector<double>& reg_m,
-                       const std::vector<double>& reg_i, const std::vector<char>& fixed,
-                       const Eigen::VectorXd& rhs0, double tol, int max_it, Eigen::VectorXd* u,
-                       double* residual) {
-  const std::int64_t n = net.num_particles();
-  std::vector<Mat6> pre;
-  net.DiagonalBlocks(&pre);
-#pragma omp parallel for schedule(static) if (n > kParallelMin)
-  for (std::int64_t p = 0; p < n; ++p) {
-    Mat6 a = pre[p];
-    a.diagonal().head<3>().array() += reg_m[p];
-    a.diagonal().tail<3>().array() += reg_i[p];
-    pre[p] = fixed[p] ? Mat6::Zero() : Mat6(a.llt().solve(Mat6::Identity()));
-  }
-  auto apply = [&](const Eigen::VectorXd& x, Eigen::VectorXd* y) { ApplyRegularised(net, reg_m, reg_i, fixed, x, y); };
-  auto precondition = [&](const Eigen::VectorXd& r, Eigen::VectorXd* z) {
-    z->resize(r.size());
-#pragma omp parallel for schedule(static) if (n > kParallelMin)
-    for (std::int64_t p = 0; p < n; ++p) z->segment<6>(6 * p) = pre[p] * r.segment<6>(6 * p);
-  };
-  Eigen::VectorXd rhs;
-  const double b_norm = MaskedProblem(fixed, rhs0, &rhs, u, residual);
-  if (b_norm == 0.0) return 0;
-  bool converged = false;
-  const int it = PreconditionedCG(apply, precondition, rhs, b_norm, tol, max_it, u, residual, &converged);
-  if (!converged) ThrowNotConverged(max_it, *residual, tol);
-  return it;
 }
 
 std::unique_ptr<Integrator> MakeIntegrator(const IntegratorContext& c) {

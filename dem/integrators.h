@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "core/material.h"
+#include "dem/linear_solver.h"
 #include "dem/network.h"
 #include "dem/options.h"
 #include "dem/reduced_time.h"
@@ -33,6 +34,8 @@ struct StepStats {
   double inertia_ratio = 0.0;   // explicit: inertial power / viscous dissipation
   double stability_number = 0.0;  // explicit: dt * lambda_bound (stable < 2)
   std::int64_t formed = 0, broken = 0;
+  int solves = 0;       // implicit: linear solves (Newton iterations of the travel-averaged step)
+  int rejections = 0;   // implicit: trial steps redone because their solution failed the step control
 };
 
 class Integrator {
@@ -43,6 +46,8 @@ class Integrator {
   virtual std::string name() const = 0;
   // Converts the state's velocities to physical m/s (for frames and diagnostics).
   virtual double VelocityToPhysical(const DemState& s) const = 0;
+  // Cumulative linear-solver figures (the implicit step's stale-factor CG; empty for the explicit one).
+  virtual LinearSolverStats solver_stats() const { return {}; }
 };
 
 struct IntegratorContext {
@@ -58,46 +63,5 @@ std::unique_ptr<Integrator> MakeIntegrator(const IntegratorContext& context);
 // Masses and moments of inertia (solid spheres, 2/5 m r^2) from radii and material densities.
 void ParticleMasses(const DemState& s, const std::vector<Material>& materials, std::vector<double>* mass,
                     std::vector<double>* inertia);
-
-// Up to this many particles the implicit step factorises the viscous network every step (sparse
-// LDL^T, exact and deterministic); above, CG preconditioned by a factor kept across steps (fill grows
-// fast in 3-D packings: a fresh simplicial factorisation each step took ~0.5 s at 1,000 particles).
-inline constexpr std::int64_t kDirectSolveMaxParticles = 200;
-
-// A sparse Cholesky factor of (R + K) from an earlier step, used as the CG preconditioner of later
-// steps: CHOLMOD's supernodal LL^T when the build found SuiteSparse (TOMOSINTER_HAVE_CHOLMOD), else
-// Eigen's simplicial LDL^T (AMD fill-reducing ordering, Eigen's default). It is refactorised when
-// the previous solve took more than kRefactorIterations iterations, when a solve with the stale
-// factor has not converged within kStaleMaxIterations, or when the size or the fixed set changed.
-// All decisions depend on iteration counts only, so a run is deterministic; a run resumed from a
-// checkpoint starts with a fresh factor and therefore agrees with the uninterrupted run to the CG
-// tolerance, not bit for bit (above kDirectSolveMaxParticles).
-struct ViscousFactorCache {
-  ViscousFactorCache();
-  ~ViscousFactorCache();
-  struct Factor;
-  std::unique_ptr<Factor> factor;  // null until the first factorisation
-  std::vector<char> fixed;
-  int last_iterations = 0;
-  std::int64_t factorisations = 0;
-};
-inline constexpr int kRefactorIterations = 30;
-inline constexpr int kStaleMaxIterations = 200;
-
-// Solves (R + K) X = B for every column of B with `fixed` particles held at 0: one sparse LDL^T
-// for all columns in the direct range, else CG per non-zero column warm-started from *x, with the
-// stale-factor preconditioner when `cache` is given and SolveBlockJacobiCG otherwise. Returns the
-// CG iterations (1 for the direct solve); *residual is the largest relative one.
-int SolveViscousNetwork(const Network& network, const std::vector<double>& reg_mass,
-                        const std::vector<double>& reg_inertia, const std::vector<char>& fixed,
-                        const Eigen::MatrixXd& rhs, double tolerance, int max_iterations,
-                        Eigen::MatrixXd* x, double* residual, ViscousFactorCache* cache = nullptr);
-
-// Preconditioned CG for (R + K) u = rhs with block-Jacobi preconditioner; `fixed` particles held at 0.
-// Returns iterations; throws NumericalError when not converged within max_iterations.
-int SolveBlockJacobiCG(const Network& network, const std::vector<double>& reg_mass,
-                       const std::vector<double>& reg_inertia, const std::vector<char>& fixed,
-                       const Eigen::VectorXd& rhs, double tolerance, int max_iterations,
-                       Eigen::VectorXd* u, double* residual);
 
 }  // namespace tomosinter::dem

@@ -23,7 +23,33 @@ Mat3 DampingMatrix(const ContactTerm& t) {  // D = c_n n n^T + c_t (I - n n^T)
 bool ContactLess(const DemContact& a, const DemContact& b) {
   return a.i != b.i ? a.i < b.i : a.j < b.j;
 }
+// v_rel of contact t for velocities u; a periodic partner's image moves with the cell, v_j + diag(e) s
+// (dem/periodic_box.h), returned in *image_v (0 otherwise).
+Vec3 ContactRelativeVelocity(const DemState& s, const ContactTerm& t, const Eigen::VectorXd& u, Vec3* image_v) {
+  Vec3 v_rel = u.segment<3>(6 * t.i) + u.segment<3>(6 * t.i + 3).cross(t.c_i);
+  if (t.j >= 0) v_rel -= u.segment<3>(6 * t.j) + u.segment<3>(6 * t.j + 3).cross(t.c_j);
+  *image_v = t.j >= 0 && s.periodic()
+                 ? Vec3(s.box_rate.cwiseProduct(s.Branch(t.i, t.j) - (s.position_m[t.j] - s.position_m[t.i])))
+                 : Vec3::Zero();
+  return v_rel - *image_v;
+}
+static_assert(kNormalViscosityNeckPower == 4 && kTangentialViscosityNeckPower == 2,
+              "TravelAverage integrates c_n ~ (a^2)^2 and c_t ~ a^2");
 }  // namespace
+
+double ClampedPowerMean(double s0, double x, double lo, double hi, int p) {
+  lo = std::min(lo, hi);
+  auto pw = [p](double v) { return p == 1 ? v : v * v; };
+  if (!(std::abs(x) > 0.0)) return pw(std::min(std::max(s0, lo), hi));
+  const double a = std::min(s0, s0 + x), b = std::max(s0, s0 + x);
+  double integral = 0.0;
+  if (a < lo) integral += pw(lo) * (std::min(b, lo) - a);  // below the floor: constant
+  if (b > hi) integral += pw(hi) * (b - std::max(a, hi));  // above the cap: constant
+  const double p0 = std::max(a, lo), q0 = std::min(b, hi);
+  if (q0 > p0)  // int s ds, int s^2 ds in a cancellation-free form
+    integral += p == 1 ? (q0 - p0) * 0.5 * (p0 + q0) : (q0 - p0) * (p0 * p0 + p0 * q0 + q0 * q0) / 3.0;
+  return integral / (b - a);
+}
 
 double DeterministicDot(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
   constexpr int kBlocks = 64;
@@ -238,6 +264,18 @@ void Network::Evaluate(DemState* s, const std::vector<double>& delta_b_of_materi
     t.k_n = r.k_n;
     t.c_t = r.c_t;
     t.c_n = r.c_n + r.k_n * elastic_dt;
+    t.c_n0 = r.c_n;
+    t.c_t0 = r.c_t;
+    t.travel = law.viscous() && r.k_n == 0.0 && (r.c_n > 0.0 || r.c_t > 0.0);
+    if (t.travel) {
+      const double R = in.equivalent_radius_m;
+      const double rcap = c.j >= 0 ? std::min(in.radius_i_m, in.radius_j_m) : in.radius_i_m;
+      CobleNeckRadius(c.a0_m, c.h0_m, in.geometry.overlap_m, R, rcap, &t.a2_raw);
+      t.a2_min = (kNeckFloorFraction * R) * (kNeckFloorFraction * R);
+      t.a2_max = rcap * rcap;
+      t.two_r = 2.0 * R;
+      t.a2_eq = r.equilibrium_neck_m * r.equilibrium_neck_m;
+    }
     if (!masses.empty() && r.k_n > 0.0 && options_.hertz_damping_ratio > 0.0) {
       const double m_eff = c.j >= 0 ? masses[c.i] * masses[c.j] / (masses[c.i] + masses[c.j]) : masses[c.i];
       t.c_n += 2.0 * options_.hertz_damping_ratio * std::sqrt(m_eff * r.k_n);
@@ -406,18 +444,35 @@ double Network::Dissipation(const Eigen::VectorXd& u) const {
   return DeterministicDot(u, y);
 }
 
-double Network::MaxRelativeRate(const DemState& s, const Eigen::VectorXd& u, double tolerance) const {
+void Network::TravelAverage(const DemState& s, const Eigen::VectorXd& u, double dtheta, bool tangent) {
+  const std::int64_t nc = static_cast<std::int64_t>(terms_.size());
+#pragma omp parallel for schedule(static) if (nc > kParallelMin)
+  for (std::int64_t k = 0; k < nc; ++k) {
+    ContactTerm& t = terms_[k];
+    if (!t.travel) continue;
+    Vec3 image_v;
+    const double x = t.two_r * ContactRelativeVelocity(s, t, u, &image_v).dot(t.n) * dtheta;  // d(a^2)
+    const double a2 = std::min(std::max(t.a2_raw, t.a2_min), t.a2_max);
+    double c_n = t.c_n0 * ClampedPowerMean(t.a2_raw, x, t.a2_min, t.a2_max, 2) / (a2 * a2);
+    if (tangent) {
+      const double a2_end = std::min(std::max(t.a2_raw + x, t.a2_min), t.a2_max);
+      c_n = std::max(c_n, t.c_n0 * a2_end * a2_end / (a2 * a2));
+    }
+    t.c_n = c_n;
+    t.c_t = t.c_t0 * ClampedPowerMean(t.a2_raw, x, t.a2_min, t.a2_max, 1) / a2;
+  }
+}
+
+double Network::MaxRelativeRate(const DemState& s, const Eigen::VectorXd& u, double tolerance,
+                                bool integrated_normal) const {
   const std::int64_t nc = static_cast<std::int64_t>(terms_.size());
   double rate = 0.0;
 #pragma omp parallel for schedule(static) reduction(max : rate) if (nc > kParallelMin)
   for (std::int64_t k = 0; k < nc; ++k) {
     const ContactTerm& t = terms_[k];
     const DemContact& c = s.contacts[k];
-    Vec3 v_rel = u.segment<3>(6 * t.i) + u.segment<3>(6 * t.i + 3).cross(t.c_i);
-    if (t.j >= 0) v_rel -= u.segment<3>(6 * t.j) + u.segment<3>(6 * t.j + 3).cross(t.c_j);
-    // Periodic cell: the partner's image moves with the cell, v_j + diag(e) s (dem/periodic_box.h).
-    const Vec3 image_v = t.j >= 0 && s.periodic() ? Vec3(s.box_rate.cwiseProduct(s.Branch(t.i, t.j) - (s.position_m[t.j] - s.position_m[t.i]))) : Vec3::Zero();
-    v_rel -= image_v;
+    Vec3 image_v;
+    const Vec3 v_rel = ContactRelativeVelocity(s, t, u, &image_v);
     const double vn = v_rel.dot(t.n);
     const double ut = (v_rel - vn * t.n).norm();
     double r = 0.0;
@@ -436,11 +491,30 @@ double Network::MaxRelativeRate(const DemState& s, const Eigen::VectorXd& u, dou
       //   k_n |2 A X + X^2| |V_n| <= 4 tol F  and  k_t |X| |u_t| <= 4 tol F,  A = a^2.
       const double F = std::max({std::abs(t.f0), t.c_n * std::abs(vn), t.c_t * ut});
       double x = kInf;
-      if (vn != 0.0) {
-        const double q = 4.0 * tolerance * F * A * A / (t.c_n * std::abs(vn));  // |2AX + X^2| <= q
-        x = q / (std::sqrt(A * A + q) + A);                                      // conservative for X < 0
+      if (integrated_normal && t.travel) {
+        // The normal viscous force is integrated exactly (TravelAverage). The tangential one uses the
+        // travel average of c_t = k_t s (s = a^2 from p = A to q = A + X), exact when the step's time
+        // is spread evenly over the travel (a contact driven by the network, dt ~ dh); when the neck's
+        // own viscosity sets its approach, dt ~ c_n dh ~ s^2 dh, and the time average of c_t is
+        // k_t <s^3>/<s^2>, above the travel average by k_t D, D = (p + q)(p - q)^2/(4 (p^2 + pq + q^2))
+        // <= (p - q)^2/(3 (p + q)) (second order: A x^2/6 for X = x A). The mean tangential force is
+        // then in error by at most k_t D |u_t|: bounded by 2 tol F, as the lagged control bounds the
+        // rectangle rule's mean error (half of its force change 4 tol F). Solved for |X| from the
+        // bound on D (a quadratic; the smaller root where the neck shrinks).
+        if (t.c_t0 > 0.0 && ut > 0.0) {
+          const double b = 2.0 * tolerance * F * A / (t.c_t0 * ut);  // D <= b (m^2)
+          const double root = std::sqrt(9.0 * b * b + 24.0 * b * A);
+          x = vn >= 0.0 ? 0.5 * (3.0 * b + root) : 12.0 * b * A / (3.0 * b + root);
+        }
+        if (vn > 0.0 && t.a2_raw < t.a2_eq && std::isfinite(t.a2_eq))
+          x = std::min(x, t.a2_eq * (1.0 + 2.0 * tolerance) - t.a2_raw);
+      } else {
+        if (vn != 0.0) {
+          const double q = 4.0 * tolerance * F * A * A / (t.c_n * std::abs(vn));  // |2AX + X^2| <= q
+          x = q / (std::sqrt(A * A + q) + A);                                      // conservative for X < 0
+        }
+        if (t.c_t > 0.0 && ut > 0.0) x = std::min(x, 4.0 * tolerance * F * A / (t.c_t * ut));
       }
-      if (t.c_t > 0.0 && ut > 0.0) x = std::min(x, 4.0 * tolerance * F * A / (t.c_t * ut));
       const double dt_force = vn != 0.0 ? x / (2.0 * R * std::abs(vn)) : kInf;
       // Geometry: the normal turns by |w_t| dt / d (w_t the tangential relative velocity of the
       // centres), the arms and d change by |V_n| dt.

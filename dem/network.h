@@ -37,7 +37,18 @@ struct ContactTerm {
   double c_t = 0.0;   // tangential viscosity
   double f0 = 0.0;    // static normal force (positive = repulsive)
   double k_n = 0.0;   // elastic stiffness dF/dh (before linearisation)
+  // Neck of a viscous contact at the start of the step (Network::TravelAverage): the law's
+  // coefficients c_n0 ~ a^4 and c_t0 ~ a^2 at a^2 = clamp(a2_raw, a2_min, a2_max) (Coble
+  // a^2 = a0^2 + 2 R (h - h0) before floor and cap), 2R, and the equilibrium neck a_eq^2 (inf: none).
+  bool travel = false;  // viscous, not elastic: integrated over the step's change of a^2
+  double c_n0 = 0.0, c_t0 = 0.0;
+  double a2_raw = 0.0, a2_min = 0.0, a2_max = 0.0, two_r = 0.0;
+  double a2_eq = 0.0;
 };
+
+// Mean of clamp(s, lo, hi)^p over s in [s0, s0 + x] for p = 1 or 2 (the value at s0 when x = 0):
+// the exact step average of a viscous coefficient ~ a^(2p) whose a^2 changes linearly by x.
+double ClampedPowerMean(double s0, double x, double lo, double hi, int p);
 
 class Network {
  public:
@@ -89,7 +100,20 @@ class Network {
   // 4 tolerance max(|F0|, c_n |V_n|, c_t |u_t|) (for a free pair |da|/a <= tolerance, da/dt = (R/a) V_n,
   // seed 001; young necks in a stiffer network do not limit the step) and the turn of every contact
   // normal below tolerance; elastic contacts set no limit.
-  double MaxRelativeRate(const DemState& s, const Eigen::VectorXd& u, double tolerance) const;
+  // `integrated_normal` (the implicit integrator after TravelAverage): the normal viscous force of a
+  // viscous contact is integrated exactly over the step, so its change sets no limit; instead a neck
+  // below its dihedral equilibrium may pass a_eq^2 by at most 2 tolerance a_eq^2 in one step (the
+  // sintering force is switched off at the step's start, PHYSICS.md "Equilibrium neck").
+  double MaxRelativeRate(const DemState& s, const Eigen::VectorXd& u, double tolerance,
+                         bool integrated_normal = false) const;
+  // Replaces c_n, c_t of every viscous contact (ContactTerm::travel) by their averages over the step
+  // dtheta along which a^2 changes linearly by X = 2 R V_n dtheta, V_n from u (a Coble neck's exact
+  // d(a^2)/dt = 2 R V_n, PHYSICS.md): c_n = c_n0 <clamp(a^2)^2>/a^4, c_t = c_t0 <clamp(a^2)>/a^2.
+  // Then c_n V_n dtheta is the exact integral of the normal viscous force over the travel,
+  // int c_n(h) dh (path independent), so a free pair is exact at any step. `tangent`: c_n is the
+  // derivative of that integral with respect to V_n dtheta, the end value c_n(a^2 + X) (at least the
+  // mean, which keeps the Newton matrix SPD where a neck shrinks), for the Newton iteration of the step.
+  void TravelAverage(const DemState& s, const Eigen::VectorXd& u, double dtheta, bool tangent);
   // Largest step that lets no non-contact neighbour pair close its gap by more than the gap plus
   // `overshoot_m`: min over pairs (gap + overshoot)/closing speed. +inf when nothing closes.
   double GapClosingLimit(const DemState& s, const Eigen::VectorXd& u, double overshoot_frac) const;

@@ -57,7 +57,7 @@ std::string Str(double x) {
 const std::map<std::string, Field>& Fields() {
   static const std::map<std::string, Field> f{
       TS_S(integrator), TS_D(end_time_s), TS_D(until_density), TS_D(temperature_K), TS_I(max_steps), TS_D(max_wall_time_s),
-      TS_I(threads), TS_D(implicit_tolerance), TS_D(implicit_regulariser), TS_D(cg_tolerance),
+      TS_I(threads), TS_D(implicit_tolerance), TS_S(implicit_necks), TS_D(implicit_regulariser), TS_D(cg_tolerance),
       TS_I(cg_max_iterations), TS_D(explicit_tolerance), TS_D(explicit_dt_s),
       TS_D(explicit_mass_scaling), TS_D(explicit_stability_safety), TS_S(explicit_on_unstable),
       TS_S(law_metal_metal), TS_S(law_metal_inclusion), TS_S(law_inclusion_inclusion), TS_S(law_wall),
@@ -90,6 +90,8 @@ void SimulationOptions::Check() const {
   CheckOption(threads >= 0, p + "threads", threads, ">= 0");
   CheckOption(implicit_tolerance > 0.0 && implicit_tolerance <= 0.5, p + "implicit_tolerance",
               implicit_tolerance, "0 < tol <= 0.5");
+  CheckOption(implicit_necks == "travel" || implicit_necks == "lagged", p + "implicit_necks", implicit_necks,
+              "travel | lagged");
   CheckOption(implicit_regulariser > 0.0 && implicit_regulariser < 1.0, p + "implicit_regulariser",
               implicit_regulariser, "0 < eps < 1 (it keeps free particles and zero modes determined)");
   CheckOption(cg_tolerance > 0.0 && cg_tolerance < 1e-2, p + "cg_tolerance", cg_tolerance, "0 < tol < 1e-2");

@@ -19,7 +19,11 @@ struct SimulationOptions {
   int threads = 0;                      // OpenMP threads (0 = OpenMP default)
 
   // --- implicit integrator ---
-  double implicit_tolerance = 2e-3;     // step: contact-force change <= 4 tol (free pair: |da|/a <= tol), normal turn <= tol
+  double implicit_tolerance = 2e-3;     // step: normal turn, arm change, tangential-force error <= tol (docs/dem.md)
+  // "travel": viscous coefficients averaged over the step's change of a^2 (Newton per step; a free pair
+  // exact at any step); "lagged": start-of-step coefficients, force change <= 4 tol (periodic boxes
+  // always use "lagged", docs/dem.md "Integrators").
+  std::string implicit_necks = "travel";
   double implicit_regulariser = 1e-6;   // pseudo-inertia M'/dtheta as a fraction of mean diag(K)/M
   double cg_tolerance = 1e-10;          // CG relative residual ||r||/||b||
   int cg_max_iterations = 5000;         // CG iteration limit per step (NumericalError beyond)

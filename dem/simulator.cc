@@ -152,6 +152,8 @@ struct Simulator::Impl {
       ++steps;
       ++summary.steps;
       summary.cg_iterations += st.cg_iterations;
+      summary.linear_solves += st.solves;
+      summary.step_rejections += st.rejections;
       summary.contacts_formed += st.formed;
       summary.contacts_broken += st.broken;
       if (summary.steps > 10)  // after start-up from rest
@@ -370,6 +372,7 @@ std::int64_t Simulator::AdvanceTo(double t) {
 }
 
 const DemState& Simulator::state() const { return impl_->state; }
+LinearSolverStats Simulator::solver_stats() const { return impl_->integrator->solver_stats(); }
 double Simulator::initial_relative_density() const { return impl_->initial_density; }
 double Simulator::RelativeDensity() const { return impl_->Density(impl_->state); }
 

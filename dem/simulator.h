@@ -22,6 +22,7 @@
 #include "core/log.h"
 #include "core/material.h"
 #include "core/particles.h"
+#include "dem/linear_solver.h"
 #include "dem/options.h"
 #include "dem/state.h"
 
@@ -55,6 +56,8 @@ struct SimulationSummary {
   double wall_time_s = 0.0;
   double particle_steps_per_s = 0.0;
   std::int64_t cg_iterations = 0;
+  std::int64_t linear_solves = 0;     // implicit: solves (Newton iterations of the travel-averaged steps)
+  std::int64_t step_rejections = 0;   // implicit: trial steps redone (step control or Newton failure)
   std::int64_t contacts_formed = 0, contacts_broken = 0, particles_removed = 0;
   double max_inertia_ratio = 0.0;    // explicit: max inertial / viscous power (should stay << 1)
   double max_mass_scaling = 1.0;     // explicit
@@ -96,6 +99,8 @@ class Simulator {
   std::int64_t AdvanceTo(double t_s);
 
   const DemState& state() const;
+  // Cumulative linear-solver figures of the run so far (dem/linear_solver.h; bench/dem reports them).
+  LinearSolverStats solver_stats() const;
   double initial_relative_density() const;
   // Relative density of the current state (options.density_method); NaN when undefined.
   double RelativeDensity() const;

@@ -4,12 +4,19 @@
 //                                            integrators at several tolerances on a random packing
 //                                            (reference: implicit at tolerance 1e-4)
 //   dem_bench scaling [--sizes 100,1000,...] [--end S] [--cap S] [--integrators implicit,explicit]
-//                                            cost (steps, wall, CPU, particle-steps/s, CG iterations)
-//                                            against N for random packings at 0.62
-//   dem_bench opal [--k 40] [--until 0.9] [--cap S] [--tol T]
+//                     [--tile-above N] [--orderings amd,metis,nesdis,auto] [--max-gflop G]
+//                                            cost (steps, wall, CPU, particle-steps/s, CG iterations,
+//                                            factor size, flops and the solver's time split) against N
+//                                            for random packings at 0.62; above --tile-above (default
+//                                            12,500) particles the periodic packing of N/8 is tiled 2x2x2;
+//                                            --orderings: one factorisation + solve of the initial system
+//                                            per ordering first (symbolic figures only above --max-gflop,
+//                                            default 300); --integrators none skips the runs
+//   dem_bench opal [--k 40] [--until 0.9] [--cap S] [--tol T] [--cache FILE] [--orderings LIST [--run no]]
 //                                            seed 002's inverse opal (alumina, 1473 K) from the node
 //                                            density 0.62 to --until, implicit integrator
-//   dem_bench copper [--n 7600] [--cap S] [--tol T]
+//   dem_bench copper [--n 7600] [--cap S] [--tol T] [--voxel 2.1e-6] [--capture-voxels 0.5]
+//                    [--presinter-s 600] [--inflate F]
 //                                            seed 003's copper scene (cylinder packing, mean diameter
 //                                            59.9 um) through its heating schedule, implicit
 // Common: --threads T (default 2).
@@ -32,9 +39,11 @@
 #include <string>
 #include <vector>
 
+#include "core/contacts.h"
 #include "core/material.h"
 #include "core/measure.h"
 #include "core/units.h"
+#include "dem/integrators.h"
 #include "dem/simulator.h"
 #include "phantom/inverse_opal.h"
 #include "phantom/packing.h"
@@ -73,8 +82,9 @@ struct Args {
   }
 };
 
-Scene SceneFrom(ParticleSet p, const Material& m, const HeatingSchedule& schedule = {}) {
-  for (double& r : p.radius_m) r *= kContactInflation;
+Scene SceneFrom(ParticleSet p, const Material& m, const HeatingSchedule& schedule = {},
+                double inflation = kContactInflation) {
+  for (double& r : p.radius_m) r *= inflation;
   for (auto& k : p.material) k = 0;
   Scene s;
   s.particles = std::move(p);
@@ -83,22 +93,64 @@ Scene SceneFrom(ParticleSet p, const Material& m, const HeatingSchedule& schedul
   return s;
 }
 
-// Monodisperse random packing of about n spheres of radius r at density 0.62 in a periodic box.
-ParticleSet RandomPacking(std::int64_t n, double r, std::uint64_t seed) {
+// Monodisperse random packing of about n spheres of radius r at density 0.62 in a periodic box; with
+// tile > 1 a periodic packing of n / tile^3 copied tile^3 times (the copies join seamlessly: the
+// force-biased fill is periodic), which keeps the generator's cost of large N in reach.
+ParticleSet RandomPacking(std::int64_t n, double r, std::uint64_t seed, int tile = 1) {
   phantom::PackingOptions po;
   po.container = phantom::ContainerKind::kPeriodicBox;
   po.sizes.mean_radius_m = r;
   po.target_density = 0.62;
   po.seed = seed;
-  po.box_size_m = Vec3::Constant(std::cbrt(n * 4.0 / 3.0 * kPi * r * r * r / po.target_density));
-  return phantom::GeneratePacking(po);
+  const double n_cell = static_cast<double>(n) / (tile * tile * tile);
+  po.box_size_m = Vec3::Constant(std::cbrt(n_cell * 4.0 / 3.0 * kPi * r * r * r / po.target_density));
+  const ParticleSet cell = phantom::GeneratePacking(po);
+  if (tile == 1) return cell;
+  ParticleSet out;
+  out.reserve(cell.size() * tile * tile * tile);
+  for (int a = 0; a < tile; ++a)
+    for (int b = 0; b < tile; ++b)
+      for (int c = 0; c < tile; ++c)
+        for (std::int64_t k = 0; k < cell.size(); ++k)
+          out.Add(out.size(), cell.position_m[k] + po.box_size_m.cwiseProduct(Vec3(a, b, c)), cell.radius_m[k]);
+  return out;
 }
 
 struct RunFigures {
   double wall_s = 0, cpu_s = 0, density = NAN, final_time_s = 0;
   std::int64_t steps = 0, cg = 0, contacts = 0, formed = 0;
   bool finished = false;
+  LinearSolverStats solver;
 };
+
+FactorOrdering OrderingFrom(const std::string& name) {
+  if (name == "amd") return FactorOrdering::kAmd;
+  if (name == "metis") return FactorOrdering::kMetis;
+  if (name == "nesdis") return FactorOrdering::kNesdis;
+  if (name != "auto") {
+    std::fprintf(stderr, "dem_bench: --ordering %s: expected auto, amd, metis or nesdis\n", name.c_str());
+    std::exit(2);
+  }
+  return FactorOrdering::kAuto;
+}
+
+// The linear solver's figures as table cells: factorisations (analyses), nnz(L), GFlop of one
+// factorisation, seconds per analysis and per factorisation, ms per triangular-solve pair and per
+// product, assembly seconds in all.
+std::string SolverCells(const LinearSolverStats& st) {
+  if (st.solves == 0) return "- | - | - | - | - | - | - |";
+  char buf[256];
+  const double it = std::max<double>(1.0, static_cast<double>(st.iterations + st.factorisations));
+  std::snprintf(buf, sizeof(buf), "%lld (%lld) | %.3g | %.3g | %.2f | %.2f | %.2f | %.2f | %.1f |",
+                static_cast<long long>(st.factorisations), static_cast<long long>(st.analyses), st.factor_nnz,
+                1e-9 * st.factor_flops, st.analyses > 0 ? st.analyse_s / st.analyses : 0.0,
+                st.factorisations > 0 ? st.factorise_s / st.factorisations : 0.0, 1e3 * st.precondition_s / it,
+                1e3 * st.apply_s / it, st.assemble_s);
+  return buf;
+}
+constexpr const char* kSolverHeader =
+    " factorisations (analyses) | nnz(L) | GFlop/factor | analyse (s) | factor (s) | tri-solve (ms) | product (ms) | "
+    "assembly (s) |";
 
 // Solver options every mode takes from the command line (--cg-tol, --reg).
 void SolverOptions(const Args& a, SimulationOptions* o) {
@@ -124,6 +176,7 @@ RunFigures RunTo(const Scene& scene, SimulationOptions o, double cap_s) {
   f.contacts = static_cast<std::int64_t>(sim.state().contacts.size());
   f.finished = r.summary.termination == Termination::kEndTime;
   f.density = f.finished ? sim.RelativeDensity() : NAN;
+  f.solver = sim.solver_stats();
   return f;
 }
 
@@ -159,6 +212,66 @@ int Tradeoff(const Args& a) {
   return 0;
 }
 
+// One factorisation and solve of the scene's initial implicit system (the simulator's network and
+// pseudo-inertia, reduced time) per fill-reducing ordering: where the solver's time goes at this N.
+void FactorTable(const Scene& scene, const SimulationOptions& o, const std::vector<std::string>& orderings,
+                 double max_gflop) {
+  DemState st;
+  const ParticleSet& p = scene.particles;
+  const std::size_t n = static_cast<std::size_t>(p.size());
+  st.id = p.id;
+  st.position_m = p.position_m;
+  st.radius_m = p.radius_m;
+  st.material.assign(n, 0);
+  st.flags.assign(n, 0);
+  st.world_from_particle.assign(n, Quat::Identity());
+  st.orientation_vector.assign(n, Vec3::UnitZ());
+  st.velocity_m_per_s.assign(n, Vec3::Zero());
+  st.angular_velocity.assign(n, Vec3::Zero());
+  Network net(scene.materials, o);
+  const auto t0 = std::chrono::steady_clock::now();
+  net.SeedContacts(&st);
+  net.Evaluate(&st, {1.0}, 0.0, {});
+  std::vector<double> mass, inertia;
+  ParticleMasses(st, scene.materials, &mass, &inertia);
+  std::vector<Mat6> blocks;
+  net.DiagonalBlocks(&blocks);
+  double tr_k = 0.0, tr_m = 0.0;
+  for (std::size_t k = 0; k < n; ++k) {
+    tr_k += blocks[k].trace();
+    tr_m += 3.0 * (mass[k] + inertia[k]);
+  }
+  std::vector<double> reg_m(n), reg_i(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    reg_m[k] = o.implicit_regulariser * tr_k / tr_m * mass[k];
+    reg_i[k] = o.implicit_regulariser * tr_k / tr_m * inertia[k];
+  }
+  const std::vector<char> fixed(n, 0);
+  Eigen::VectorXd b;
+  net.StaticForce(&b);
+  std::printf("# N = %zu, %zu contacts (network set up in %.1f s); one factorisation and CG solve per ordering:\n",
+              n, st.contacts.size(), Since(t0));
+  std::printf("| ordering | CG it |%s wall (s) | CPU (s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n", kSolverHeader);
+  for (const std::string& name : orderings) {
+    const FactorEstimate e = EstimateFactor(net, reg_m, reg_i, fixed, OrderingFrom(name));
+    if (1e-9 * e.flops > max_gflop) {  // symbolic figures only: the factorisation is out of reach
+      std::printf("| %s | - | - (1) | %.3g | %.3g | %.2f | not run (> %g GFlop) | - | - | - | - | - |\n", name.c_str(),
+                  e.nnz, 1e-9 * e.flops, e.analyse_s, max_gflop);
+      continue;
+    }
+    ViscousFactorCache cache;
+    cache.ordering = OrderingFrom(name);
+    Eigen::MatrixXd x = Eigen::MatrixXd::Zero(b.size(), 1);
+    double res = 0.0;
+    const auto t1 = std::chrono::steady_clock::now();
+    const double c1 = CpuSeconds();
+    const int it = SolveViscousNetwork(net, reg_m, reg_i, fixed, b, o.cg_tolerance, o.cg_max_iterations, &x, &res, &cache);
+    std::printf("| %s | %d | %s %.2f | %.2f |\n", name.c_str(), it, SolverCells(cache.stats).c_str(), Since(t1),
+                CpuSeconds() - c1);
+    std::fflush(stdout);
+  }
+}
+
 int Scaling(const Args& a) {
   const Material cu = MaterialPreset("copper");
   SimulationOptions o;
@@ -169,21 +282,29 @@ int Scaling(const Args& a) {
   const double cap = a.D("--cap", 60);
   std::printf("# random packings at 0.62, copper R = 5 um, 1273 K, %g s of sintering, tolerance %g, cap %g s wall\n",
               o.end_time_s, o.implicit_tolerance, cap);
-  std::printf("| N | integrator | packing (s) | steps | wall (s) | CPU (s) | particle-steps/s | CG it/step | contacts | done |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
+  const auto integrators = a.List("--integrators", "implicit,explicit");
+  const auto orderings = a.List("--orderings", "");
+  const std::int64_t tile_above = static_cast<std::int64_t>(a.D("--tile-above", 12500));
   for (const std::string& ns : a.List("--sizes", "100,1000,5000")) {
+    const std::int64_t n = std::atoll(ns.c_str());
     const auto t0 = std::chrono::steady_clock::now();
-    const Scene s = SceneFrom(RandomPacking(std::atoll(ns.c_str()), 5e-6, 5), cu);
+    const Scene s = SceneFrom(RandomPacking(n, 5e-6, 5, n > tile_above ? 2 : 1), cu);
     const double t_pack = Since(t0);
-    for (const std::string& integ : a.List("--integrators", "implicit,explicit")) {
+    if (!orderings.empty()) FactorTable(s, o, orderings, a.D("--max-gflop", 300));
+    if (integrators.empty() || integrators[0] == "none") continue;
+    std::printf("| N | integrator | packing (s) | steps | wall (s) | CPU (s) | particle-steps/s | particle-steps/CPU s | "
+                "CG it/step | contacts | done |%s\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+                kSolverHeader);
+    for (const std::string& integ : integrators) {
       SimulationOptions q = o;
       q.integrator = integ;
       const RunFigures f = RunTo(s, q, cap);
-      std::printf("| %lld | %s | %.1f | %lld | %.2f | %.2f | %.3g | %.1f | %lld | %s |\n",
+      std::printf("| %lld | %s | %.1f | %lld | %.2f | %.2f | %.3g | %.3g | %.1f | %lld | %s | %s\n",
                   static_cast<long long>(s.particles.size()), integ.c_str(), t_pack, static_cast<long long>(f.steps),
                   f.wall_s, f.cpu_s, f.steps * static_cast<double>(s.particles.size()) / f.wall_s,
+                  f.steps * static_cast<double>(s.particles.size()) / f.cpu_s,
                   f.steps > 0 ? static_cast<double>(f.cg) / f.steps : 0.0, static_cast<long long>(f.contacts),
-                  f.finished ? "yes" : "cap");
+                  f.finished ? "yes" : "cap", SolverCells(f.solver).c_str());
       std::fflush(stdout);
     }
   }
@@ -214,14 +335,18 @@ void RunUntilDensity(Simulator* sim, const DensityFn& density, double until, dou
   const auto t0 = std::chrono::steady_clock::now();
   const double c0 = CpuSeconds();
   double t = t_first, rho_prev = density(), wall_prev = 0.0, t_prev = 0.0;
-  std::printf("| t (s) | density | steps | contacts | wall (s) | CPU (s) |\n|---|---|---|---|---|---|\n");
-  std::printf("| 0 | %.4f | 0 | %zu | 0 | 0 |\n", rho_prev, sim->state().contacts.size());
+  std::printf("| t (s) | density | steps | contacts | wall (s) | CPU (s) | CG it |%s\n"
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n", kSolverHeader);
+  std::printf("| 0 | %.4f | 0 | %zu | 0 | 0 | 0 | %s\n", rho_prev, sim->state().contacts.size(),
+              SolverCells(LinearSolverStats{}).c_str());
   while (true) {
     sim->AdvanceTo(t);
     const double rho = density(), wall = Since(t0);
     t = std::min(t, sim->state().time_s);  // a chunk cut by the wall-time cap
-    std::printf("| %.4g | %.4f | %lld | %zu | %.1f | %.1f |\n", t, rho, static_cast<long long>(sim->state().step),
-                sim->state().contacts.size(), wall, CpuSeconds() - c0);
+    const LinearSolverStats st = sim->solver_stats();
+    std::printf("| %.4g | %.4f | %lld | %zu | %.1f | %.1f | %lld | %s\n", t, rho, static_cast<long long>(sim->state().step),
+                sim->state().contacts.size(), wall, CpuSeconds() - c0, static_cast<long long>(st.iterations),
+                SolverCells(st).c_str());
     std::fflush(stdout);
     if (rho >= until) {
       const double w = (until - rho_prev) / (rho - rho_prev);
@@ -248,15 +373,40 @@ int Opal(const Args& a) {
   io.shrink_xi = phantom::InverseOpalOptions::PaperShrinkFactor(io.size_ratio_k);
   io.template_diameter_m = io.size_ratio_k * 100e-9;  // d_P = 100 nm (seed 002 Table II)
   const auto t0 = std::chrono::steady_clock::now();
-  const phantom::InverseOpal opal = phantom::GenerateInverseOpal(io);
-  std::printf("# inverse opal k = %g: %lld particles of d = 100 nm (generated in %.1f s)\n", io.size_ratio_k,
-              static_cast<long long>(opal.filler.size()), Since(t0));
+  phantom::InverseOpal opal;
+  // --cache FILE: the generated filler (the fill of 3.35 k^3 spheres takes minutes at k = 40) is read
+  // from FILE when it exists and written to it otherwise ("edge" line, then "x y z r" per particle).
+  const std::string cache = a.Get("--cache", "");
+  if (FILE* in = cache.empty() ? nullptr : std::fopen(cache.c_str(), "r")) {
+    double x, y, z, r;
+    if (std::fscanf(in, "edge %lf", &opal.cube_edge_m) != 1) {
+      std::fprintf(stderr, "dem_bench: --cache %s: first line must be 'edge <metres>'\n", cache.c_str());
+      return 2;
+    }
+    while (std::fscanf(in, "%lf %lf %lf %lf", &x, &y, &z, &r) == 4) opal.filler.Add(opal.filler.size(), Vec3(x, y, z), r);
+    std::fclose(in);
+  } else {
+    opal = phantom::GenerateInverseOpal(io);
+    if (FILE* out = cache.empty() ? nullptr : std::fopen(cache.c_str(), "w")) {
+      std::fprintf(out, "edge %.17g\n", opal.cube_edge_m);
+      for (std::int64_t k = 0; k < opal.filler.size(); ++k)
+        std::fprintf(out, "%.17g %.17g %.17g %.17g\n", opal.filler.position_m[k].x(), opal.filler.position_m[k].y(),
+                     opal.filler.position_m[k].z(), opal.filler.radius_m[k]);
+      std::fclose(out);
+    }
+  }
+  std::printf("# inverse opal k = %g: %lld particles of d = 100 nm (%s in %.1f s)\n", io.size_ratio_k,
+              static_cast<long long>(opal.filler.size()), cache.empty() ? "generated" : cache.c_str(), Since(t0));
   const Scene scene = SceneFrom(opal.filler, MaterialPreset("alumina"));
   SimulationOptions o;
   o.temperature_K = 1473;
   o.end_time_s = 1e9;
   o.implicit_tolerance = a.D("--tol", 1e-2);
   SolverOptions(a, &o);
+  if (a.kv.count("--orderings")) {  // the factor of the initial system first, as in `scaling`
+    FactorTable(scene, o, a.List("--orderings", ""), a.D("--max-gflop", 300));
+    if (a.Get("--run", "yes") == "no") return 0;
+  }
   o.max_wall_time_s = a.D("--cap", 600);  // per chunk (AdvanceTo restarts the clock)
   o.record_frames = false;
   o.num_frames = 2;
@@ -278,6 +428,38 @@ int Opal(const Args& a) {
   RunUntilDensity(&sim, [&] { return SubsetDensity(sim.state(), idx, x0, rho0); }, a.D("--until", 0.9),
                   a.D("--first", 1.0), a.D("--cap", 600), scene.particles.size());
   return 0;
+}
+
+// Contacts of a measured, pre-sintered packing as seed 003's analysis lists them: its SCT cannot tell
+// particles divided by a gap below 0.5 voxel from touching ones (seed 003, "Image analysis": "particles
+// divided by a small gap of less than 0.5 voxel width cannot be distinguished from contacting
+// particles"), so every pair with gap < capture_m is a contact; the sample was pre-sintered (10 min at
+// 650 C) before the first scan, so each listed contact has a neck. The generator gives positions and
+// radii only: the neck a0 of each listed pair is the one the free two-sphere law grows in that
+// pre-sintering (PHYSICS.md: h^3 = 3 alpha gamma_s Delta_b t / (2 R), a^2 = 2 R h), capped at the
+// smaller radius. Positions (and so the gaps and overlaps) stay as generated: a neck across a gap is
+// a bonded contact (docs/dem.md "Seeding from measurement").
+ContactSet PreSinteredContacts(const ParticleSet& p, const Material& m, double capture_m, double presinter_K,
+                               double presinter_s) {
+  std::vector<std::int64_t> order(p.size());
+  for (std::int64_t k = 0; k < p.size(); ++k) order[k] = k;
+  std::sort(order.begin(), order.end(), [&](std::int64_t a, std::int64_t b) { return p.position_m[a].z() < p.position_m[b].z(); });
+  const double r_max = *std::max_element(p.radius_m.begin(), p.radius_m.end());
+  const double delta = m.DeltaB(presinter_K);
+  ContactSet c;
+  for (std::size_t u = 0; u < order.size(); ++u) {
+    const std::int64_t i = order[u];
+    for (std::size_t v = u + 1; v < order.size(); ++v) {
+      const std::int64_t j = order[v];
+      if (p.position_m[j].z() - p.position_m[i].z() > 2.0 * r_max + capture_m) break;
+      const double h = p.radius_m[i] + p.radius_m[j] - (p.position_m[j] - p.position_m[i]).norm();
+      if (h <= -capture_m) continue;
+      const double R = 2.0 * p.radius_m[i] * p.radius_m[j] / (p.radius_m[i] + p.radius_m[j]);
+      const double h_pre = std::cbrt(3.0 * m.alpha * m.gamma_s * delta * presinter_s / (2.0 * R));
+      c.Add(p.id[i], p.id[j], h, std::min(std::sqrt(2.0 * R * h_pre), std::min(p.radius_m[i], p.radius_m[j])));
+    }
+  }
+  return c;
 }
 
 int Copper(const Args& a) {
@@ -302,7 +484,21 @@ int Copper(const Args& a) {
                                                               {600, 600, 600, 600, 3600});
   std::printf("# copper cylinder packing: %lld particles (generated in %.1f s), schedule to %.0f s\n",
               static_cast<long long>(p.size()), Since(t0), sched.EndTime());
-  const Scene scene = SceneFrom(p, MaterialPreset("copper"), sched);
+  // The generator's walled packing is not a touching compact (gaps of a few % of r; only Z = 0.25
+  // below the capture distance at 0.58): radii x kContactInflation (--inflate) connect it as a real
+  // settled powder is. Its contacts are then seeded as seed 003's measurement would list them
+  // (PreSinteredContacts): 2.1 um voxels (ESRF sample), gaps below 0.5 voxel, necks of 10 min at 650 C
+  // (--presinter-s 0: overlaps only, necks a0 = sqrt(2 R h0), the earlier setup).
+  Scene scene = SceneFrom(p, MaterialPreset("copper"), sched, a.D("--inflate", kContactInflation));
+  if (a.D("--presinter-s", 600) > 0.0) {
+    const double capture = a.D("--capture-voxels", 0.5) * a.D("--voxel", 2.1e-6);
+    scene.contacts = PreSinteredContacts(scene.particles, scene.materials[0], capture, 923.15, a.D("--presinter-s", 600));
+    double a_sum = 0.0;
+    for (double nr : scene.contacts.neck_radius_m) a_sum += nr;
+    std::printf("# seeded: %lld contacts with gap < %.3g m (Z = %.2f), pre-sintered necks a0/r = %.3f (mean)\n",
+                static_cast<long long>(scene.contacts.size()), capture, 2.0 * scene.contacts.size() / static_cast<double>(p.size()),
+                a_sum / static_cast<double>(std::max<std::int64_t>(scene.contacts.size(), 1)) / r);
+  }
   SimulationOptions o;
   o.end_time_s = sched.EndTime();
   o.implicit_tolerance = a.D("--tol", 1e-2);
@@ -317,8 +513,9 @@ int Copper(const Args& a) {
   for (std::size_t k = 0; k < res.relative_density.size(); ++k)
     std::printf("| %.0f | %.0f | %.4f |\n", res.relative_density.time_s[k], res.temperature.value[k],
                 res.relative_density.value[k]);
-  std::printf("# %s; %.1f s CPU, %lld CG iterations\n", res.summary.BriefReport().c_str(), CpuSeconds() - c0,
-              static_cast<long long>(res.summary.cg_iterations));
+  std::printf("# %s; %.1f s CPU, %lld CG iterations, %lld linear solves, %lld rejected trial steps\n",
+              res.summary.BriefReport().c_str(), CpuSeconds() - c0, static_cast<long long>(res.summary.cg_iterations),
+              static_cast<long long>(res.summary.linear_solves), static_cast<long long>(res.summary.step_rejections));
   return 0;
 }
 

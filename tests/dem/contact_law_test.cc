@@ -2,7 +2,9 @@
 // Jacobian (K = -d g/d u) and elastic stiffness the implicit solver assembles, Gershgorin bound.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <random>
+#include <utility>
 
 #include <Eigen/Eigenvalues>
 
@@ -246,6 +248,31 @@ TEST(DemContactLaw, HertzStiffnessMatchesFiniteDifference) {
   const double e_star = 1.0 / (2 * (1 - 0.04) / 200e9), r_star = 1.2e-6;
   EXPECT_NEAR(r.static_normal_N, 4.0 / 3.0 * e_star * std::sqrt(r_star) * std::pow(h, 1.5), 1e-12 * r.static_normal_N);
   EXPECT_NEAR(r.k_n, (force(h + dh).static_normal_N - force(h - dh).static_normal_N) / (2 * dh), 1e-6 * r.k_n);
+}
+
+// The travel average of the implicit step (Network::TravelAverage): mean of clamp(s)^p over a linear
+// change of s = a^2. Unclamped it is A^2 + A X + X^2/3 (p = 2) and A + X/2 (p = 1); across the floor
+// or the cap it must equal a fine midpoint quadrature of the clamped power, for either sign of X.
+TEST(DemContactLaw, ClampedPowerMeanIsTheExactTravelAverage) {
+  const double A = 2.0, X = 3.0;
+  EXPECT_NEAR(ClampedPowerMean(A, X, 0.1, 100.0, 2), A * A + A * X + X * X / 3.0, 1e-14 * A * A);
+  EXPECT_NEAR(ClampedPowerMean(A, X, 0.1, 100.0, 1), A + 0.5 * X, 1e-15 * A);
+  EXPECT_DOUBLE_EQ(ClampedPowerMean(A, 0.0, 0.1, 100.0, 2), A * A);
+  EXPECT_DOUBLE_EQ(ClampedPowerMean(0.01, 0.0, 0.1, 100.0, 1), 0.1);  // below the floor at rest
+  // A tiny step: no cancellation (the mean of the closed form to round-off, not a difference of cubes).
+  const double x_tiny = 1e-12 * A;
+  EXPECT_NEAR(ClampedPowerMean(A, x_tiny, 0.1, 100.0, 2), A * A + A * x_tiny, 2e-16 * A * A);
+  for (int p : {1, 2})
+    for (const auto& [s0, x] : {std::pair{0.5, 4.0}, std::pair{4.0, -3.95}, std::pair{-1.0, 7.0}, std::pair{2.9, 0.2}}) {
+      const double lo = 0.3, hi = 3.0;
+      const int n = 200000;
+      double q = 0.0;
+      for (int k = 0; k < n; ++k) {
+        const double v = std::min(std::max(s0 + x * (k + 0.5) / n, lo), hi);
+        q += (p == 1 ? v : v * v) / n;
+      }
+      EXPECT_NEAR(ClampedPowerMean(s0, x, lo, hi, p), q, 1e-8 * q) << "p " << p << " s0 " << s0 << " x " << x;
+    }
 }
 
 }  // namespace

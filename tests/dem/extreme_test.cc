@@ -158,6 +158,10 @@ TEST(DemFeatures, OptionsSetCheckAndUnknownKeys) {
   o.integrator = "rk4";
   EXPECT_THROW(o.Check(), OptionError);
   o.integrator = "implicit";
+  o.implicit_necks = "midpoint";
+  EXPECT_THROW(o.Check(), OptionError);
+  o.Set("implicit_necks", "lagged");
+  EXPECT_NO_THROW(o.Check());
   o.law_metal_metal = "nonsense";
   EXPECT_THROW(o.Check(), OptionError);
 }

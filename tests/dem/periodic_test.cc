@@ -94,6 +94,7 @@ TEST(DemPeriodic, ClusterAcrossFacesEqualsUnwrapped) {
   o.temperature_K = kT;
   o.end_time_s = 200.0;
   o.num_frames = 2;
+  o.implicit_necks = "lagged";  // the step scheme a periodic cell uses (docs/dem.md "Integrators")
   const SimulationResult rf = Simulate(free_scene, o);
   // Shift so that the block's centre sits on the edge x = y = 0 of the cell (it wraps across two faces).
   Scene wrapped = free_scene;

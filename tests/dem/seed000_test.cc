@@ -169,7 +169,9 @@ TEST(DemSeed000, CoarseningConservesVolumeAndFollowsAGrowthLaw) {
   SimulationOptions o;
   o.temperature_K = kT;
   o.end_time_s = 200.0;
-  o.implicit_tolerance = 0.02;
+  // 0.01: the fitted exponent is within 1e-3 of its converged value (0.764 at 0.002; 0.767 at 0.02,
+  // 26 steps) in 32 steps (the lagged-coefficient step needed 102 at 0.02 for 0.765).
+  o.implicit_tolerance = 0.01;
   o.coarsening = true;
   o.num_frames = 16;
   o.frame_spacing = "log";

@@ -1,9 +1,13 @@
-// The implicit step's stale-factor preconditioned CG (dem/integrators.h ViscousFactorCache) on a
+// The implicit step's stale-factor preconditioned CG (dem/linear_solver.h ViscousFactorCache) on a
 // free jittered block above the direct-solve range: residuals checked independently against the
-// assembled sparse (R + K), reuse of a stale factor after K changed, the refactorisation triggers,
-// and bit-identical repeat solves.
+// assembled sparse (R + K), solutions against an independent direct solve for every ordering, reuse
+// of a stale factor after K changed, the cost-model refactorisation triggers, reuse of the symbolic
+// analysis, and bit-identical repeat solves.
 #include <gtest/gtest.h>
 
+#include <Eigen/SparseCholesky>
+
+#include <cmath>
 #include <memory>
 #include <random>
 
@@ -75,6 +79,16 @@ struct System {
       if (fixed[p]) b.segment<6>(6 * p).setZero();
     return (a * x.col(0) - b).norm() / b.norm();
   }
+  // The direct solution of the assembled system (Eigen's simplicial LDL^T, independent of the cache).
+  Eigen::VectorXd Direct() const {
+    Eigen::SparseMatrix<double> a;
+    net->AssembleSparse(reg_m, reg_i, fixed, &a);
+    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(a);
+    Eigen::VectorXd b = rhs.col(0);
+    for (std::int64_t p = 0; p < s.size(); ++p)
+      if (fixed[p]) b.segment<6>(6 * p).setZero();
+    return ldlt.solve(b);
+  }
   int Solve(ViscousFactorCache* cache, Eigen::MatrixXd* x) const {
     double res = 0.0;
     const int it = SolveViscousNetwork(*net, reg_m, reg_i, fixed, rhs, kCgTolerance, kMaxIterations, x, &res, cache);
@@ -89,7 +103,7 @@ TEST(DemSolver, StaleFactorIsReusedAfterTheNetworkChanged) {
   ViscousFactorCache cache;
   Eigen::MatrixXd x = Eigen::MatrixXd::Zero(sys.rhs.rows(), 1);
   const int it0 = sys.Solve(&cache, &x);
-  EXPECT_EQ(cache.factorisations, 1);
+  EXPECT_EQ(cache.stats.factorisations, 1);
   EXPECT_LE(it0, 3);  // a fresh factor: CG only polishes round-off
   EXPECT_LT(sys.Residual(x), 10 * kCgTolerance);
   // Move every particle by up to 1e-3 R (overlaps 0.1 R change by ~2 %, about what one step's force
@@ -99,9 +113,8 @@ TEST(DemSolver, StaleFactorIsReusedAfterTheNetworkChanged) {
   for (Vec3& p : sys.s.position_m) p += 1e-3 * 5e-6 * Vec3(u(rng), u(rng), u(rng));
   sys.Regularise(1e-6);
   const int it1 = sys.Solve(&cache, &x);
-  EXPECT_EQ(cache.factorisations, 1);
+  EXPECT_EQ(cache.stats.factorisations, 1);  // the stale solve cost less than a factorisation
   EXPECT_GT(it1, 0);
-  EXPECT_LE(it1, kRefactorIterations);
   EXPECT_LT(sys.Residual(x), 10 * kCgTolerance);
   // Block-Jacobi CG on the same system (no cache) needs far more iterations: the point of the factor.
   Eigen::MatrixXd y = Eigen::MatrixXd::Zero(sys.rhs.rows(), 1);
@@ -109,25 +122,62 @@ TEST(DemSolver, StaleFactorIsReusedAfterTheNetworkChanged) {
   EXPECT_LT(sys.Residual(y), 10 * kCgTolerance);
 }
 
-TEST(DemSolver, RefactorisesOnSlowConvergenceOrNewFixedSet) {
+TEST(DemSolver, RefactorisesByCostModelOrNewFixedSet) {
   System sys(0.02, 5);
   ViscousFactorCache cache;
   Eigen::MatrixXd x = Eigen::MatrixXd::Zero(sys.rhs.rows(), 1);
   sys.Solve(&cache, &x);
-  cache.last_iterations = kRefactorIterations + 1;  // as after a slow solve
+  sys.Solve(&cache, &x);  // a cheap stale solve: no new factor
+  EXPECT_EQ(cache.stats.factorisations, 1);
+  EXPECT_GT(cache.stats.factor_flops, 0.0);
+  EXPECT_GT(cache.stats.factor_nnz, 0.0);
+  // As after a solve that cost as much as the cycle's average so far: refactorise. The pattern is
+  // unchanged, so the symbolic analysis is kept.
+  cache.last_solve_flops = cache.cycle_flops / static_cast<double>(cache.cycle_solves);
   sys.Solve(&cache, &x);
-  EXPECT_EQ(cache.factorisations, 2);
-  sys.fixed[7] = 1;  // a newly held particle
+  EXPECT_EQ(cache.stats.factorisations, 2);
+  EXPECT_EQ(cache.stats.analyses, 1);
+  sys.fixed[7] = 1;  // a newly held particle: new pattern, new analysis
   x.setZero();
   sys.Solve(&cache, &x);
-  EXPECT_EQ(cache.factorisations, 3);
+  EXPECT_EQ(cache.stats.factorisations, 3);
+  EXPECT_EQ(cache.stats.analyses, 2);
   EXPECT_EQ(x.col(0).segment<6>(6 * 7).norm(), 0.0);
   EXPECT_LT(sys.Residual(x), 10 * kCgTolerance);
-  // A regulariser 1e4 times larger: the stale factor is far off; the solve still meets the tolerance.
+  // A regulariser 1e4 times larger: the stale factor is far off. Rent or buy: the stale iterations
+  // may cost at most one factorisation, then the solve goes on with a fresh factor.
   sys.fixed[7] = 0;
   sys.Regularise(1e-2);
-  sys.Solve(&cache, &x);
+  x.setZero();
+  sys.Solve(&cache, &x);  // fixed set changed back: fresh factor of the eps = 1e-2 system
+  const std::int64_t before = cache.stats.iterations;
+  ViscousFactorCache fresh;
+  Eigen::MatrixXd y = Eigen::MatrixXd::Zero(sys.rhs.rows(), 1);
+  const int fresh_iterations = sys.Solve(&fresh, &y);
+  sys.Regularise(1e-6);
+  x.setZero();
+  const std::int64_t factorisations = cache.stats.factorisations;
+  const int it = sys.Solve(&cache, &x);
+  EXPECT_EQ(cache.stats.factorisations, factorisations + 1);  // the stale factor was given up mid-solve
+  EXPECT_EQ(it, cache.stats.iterations - before);
+  const double iteration_flops = 4.0 * cache.stats.factor_nnz + 2.0 * cache.stats.matrix_nnz + 12.0 * x.rows();
+  EXPECT_LE(it, std::ceil(cache.stats.factor_flops / iteration_flops) + fresh_iterations + 2);
   EXPECT_LT(sys.Residual(x), 10 * kCgTolerance);
+}
+
+// Every ordering gives the direct solution to what the CG tolerance allows: |dx|/|x| <= cond(A) tol
+// with cond(A) <= 1/eps (eps = 1e-6, the pseudo-inertia that bounds the smallest eigenvalue).
+TEST(DemSolver, EveryOrderingMatchesTheDirectSolve) {
+  System sys(0.02, 13);
+  const Eigen::VectorXd direct = sys.Direct();
+  for (FactorOrdering o : {FactorOrdering::kAuto, FactorOrdering::kAmd, FactorOrdering::kMetis, FactorOrdering::kNesdis}) {
+    ViscousFactorCache cache;
+    cache.ordering = o;
+    Eigen::MatrixXd x = Eigen::MatrixXd::Zero(sys.rhs.rows(), 1);
+    sys.Solve(&cache, &x);
+    EXPECT_LT((x.col(0) - direct).norm() / direct.norm(), 1e6 * kCgTolerance) << static_cast<int>(o);
+    EXPECT_LT(sys.Residual(x), 10 * kCgTolerance);
+  }
 }
 
 TEST(DemSolver, RepeatSolvesAreBitIdentical) {

@@ -21,7 +21,8 @@ struct Case {
 
 // Runs two spheres from h0 = 1e-3 R1 to h ~ 0.1 R1 with log-spaced frames over three decades and
 // returns the largest relative deviation of h from the analytic law.
-double MaxAnalyticError(const Case& c, const std::string& integrator, double tolerance = 0.0) {
+double MaxAnalyticError(const Case& c, const std::string& integrator, double tolerance = 0.0,
+                        const std::string& implicit_necks = "travel") {
   Material m = MaterialPreset("copper");
   std::vector<Material> mats{m};
   Scene scene = testing::TwoSpheres(c.r1, c.r2, 1e-3 * c.r1, m);
@@ -42,6 +43,7 @@ double MaxAnalyticError(const Case& c, const std::string& integrator, double tol
   o.frame_spacing = "log";
   o.first_frame_s = 1e-3 * t_end;
   if (tolerance > 0) o.implicit_tolerance = o.explicit_tolerance = tolerance;
+  o.implicit_necks = implicit_necks;
   const SimulationResult r = Simulate(scene, o);
   EXPECT_EQ(r.summary.termination, Termination::kEndTime);
   double worst = 0.0;
@@ -69,16 +71,25 @@ TEST(DemTwoSphere, ParticleOnPlaneMatchesAnalyticLaw) {
   EXPECT_LT(MaxAnalyticError({10e-6, 10e-6, true}, "explicit"), kAnalyticTol);
 }
 
-// Halving the step halves the error: both integrators are first order here (backward Euler; the
-// explicit leapfrog's viscous force uses the half-step velocity and its mass-scaling lag ~ dt).
+// The implicit step integrates the neck's viscosity over the step's own travel (c_n ~ a^4 averaged
+// over the linear change of a^2, Network::TravelAverage), which makes the free pair exact at any step:
+// what is left is the pseudo-inertia (implicit_regulariser 1e-6) and the solver tolerances. Its order
+// is first order with lagged coefficients (ConvergenceOrderIsOne).
+TEST(DemTwoSphere, ImplicitFreePairIsExactAtAnyTolerance) {
+  for (double tol : {0.04, 0.01}) EXPECT_LT(MaxAnalyticError({10e-6, 10e-6, false}, "implicit", tol), 1e-6) << tol;
+  EXPECT_LT(MaxAnalyticError({10e-6, 30e-6, false}, "implicit", 0.04), 1e-6);
+}
+
+// Halving the step halves the error where the step is not exact: the explicit leapfrog (its viscous
+// force uses the half-step velocity and its mass-scaling lag ~ dt) and the implicit step with lagged
+// coefficients (backward Euler; what a periodic cell uses): both first order.
 TEST(DemTwoSphere, ConvergenceOrderIsOne) {
   for (const std::string integ : {"implicit", "explicit"}) {
-    const double e1 = MaxAnalyticError({10e-6, 10e-6, false}, integ, 0.04);
-    const double e2 = MaxAnalyticError({10e-6, 10e-6, false}, integ, 0.02);
-    const double e3 = MaxAnalyticError({10e-6, 10e-6, false}, integ, 0.01);
-    const double order1 = std::log2(e1 / e2), order2 = std::log2(e2 / e3);
-    EXPECT_NEAR(order1, 1.0, 0.25) << integ << " errors " << e1 << " " << e2 << " " << e3;
-    EXPECT_NEAR(order2, 1.0, 0.25) << integ << " errors " << e1 << " " << e2 << " " << e3;
+    const double e1 = MaxAnalyticError({10e-6, 10e-6, false}, integ, 0.04, "lagged");
+    const double e2 = MaxAnalyticError({10e-6, 10e-6, false}, integ, 0.02, "lagged");
+    const double e3 = MaxAnalyticError({10e-6, 10e-6, false}, integ, 0.01, "lagged");
+    EXPECT_NEAR(std::log2(e1 / e2), 1.0, 0.25) << integ << " errors " << e1 << " " << e2 << " " << e3;
+    EXPECT_NEAR(std::log2(e2 / e3), 1.0, 0.25) << integ << " errors " << e1 << " " << e2 << " " << e3;
   }
 }
 
