@@ -89,6 +89,7 @@ void ReadSegmentationOptions(OptionReader& s, SegmentationOptions* o) {
     t.Get("psf_sigma_vox", &r.psf_sigma_vox);
     t.Get("correct_curvature_bias", &r.correct_curvature_bias);
     t.Get("voxel_fit", &r.voxel_fit);
+    t.Get("model_neighbours", &r.model_neighbours);
     t.Get("max_residual_vox", &r.max_residual_vox);
     t.Get("min_profile_fraction", &r.min_profile_fraction);
   }
@@ -164,6 +165,7 @@ std::string SegmentationOptionsToml(const SegmentationOptions& o) {
   w.Put("psf_sigma_vox", r.psf_sigma_vox);
   w.Put("correct_curvature_bias", r.correct_curvature_bias);
   w.Put("voxel_fit", r.voxel_fit);
+  w.Put("model_neighbours", r.model_neighbours);
   w.Put("max_residual_vox", r.max_residual_vox);
   w.Put("min_profile_fraction", r.min_profile_fraction);
   w.Section("segmentation.contacts");

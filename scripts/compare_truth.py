@@ -7,6 +7,16 @@ SERIES.h5 is written by `tomosinter phantom` (truth under /truth/scans), EXPERIM
 `tomosinter segment`. For every scan: detection (truth spheres matched within half a radius),
 false particles, centre and radius error RMS in voxels, density and coordination errors.
 Reads the files with h5py only (schema: docs/hdf5-schema.md).
+
+Necks (issue 4 counts necks of radius >= 1.5 voxel): recall = truth necks of a >= 1.5 voxel between
+two matched spheres that are confirmed necks (flag 2, not 1); precision = confirmed necks between
+matched spheres that join a truth contact (any neck radius: a neck read at >= 1.5 voxel where the
+truth has 1.4 is a real contact). Pairs flagged ambiguous (flag 1) count neither way and are
+reported in their own column.
+Coordination: Z / Z_truth are the files' all-particle figures (the truth counts every contact of
+every particle, also those outside the volume, which a scan cannot see); Z_in / Z_in_truth count,
+for the truth spheres fully inside the volume and matched, the segmented non-ambiguous contacts and
+the truth contacts of the same spheres (the same particles on both sides).
 """
 import sys
 
@@ -26,7 +36,7 @@ def main(series_path, experiment_path):
             sys.exit(f"compare_truth: {len(truth_scans)} truth scans but {len(scans)} segmented scans")
         print(f"{'scan':>5} {'found':>7} {'false':>6} {'centre_rms_vox':>15} {'radius_rms_vox':>15} "
               f"{'density':>8} {'truth':>7} {'Z':>6} {'Z_truth':>7} {'necks':>6} {'recall':>7} "
-              f"{'precision':>9} {'neck_rms_vox':>12} {'ambiguous':>9}")
+              f"{'precision':>9} {'neck_rms_vox':>12} {'ambiguous':>9} {'Z_in':>6} {'Z_in_truth':>10}")
         for k, (ts, ss) in enumerate(zip(truth_scans, scans)):
             tg, sg = truth_file["truth/scans"][ts], exp["scans"][ss]
             vox = float(sg.attrs["voxel_size_m"])
@@ -63,11 +73,15 @@ def main(series_path, experiment_path):
             # Issue 4 counts necks of radius >= 1.5 voxel; pairs flagged ambiguous (flag 1) count
             # neither way and are reported in their own column.
             seg_necks, ambiguous = {}, 0
+            seg_count = {}  # non-ambiguous contacts per segmented id (what ComputeCoordination counts)
             for i, j, a, f in zip(sc["i"], sc["j"], sc["neck_radius"], sc["flags"]):
                 if f & 2 and not f & 1:
                     seg_necks[(min(i, j), max(i, j))] = a
                 elif f & 1:
                     ambiguous += 1
+                if not f & 1:
+                    seg_count[int(i)] = seg_count.get(int(i), 0) + 1
+                    seg_count[int(j)] = seg_count.get(int(j), 0) + 1
             truth_necks = 0
             hit, neck_err = 0, []
             for i, j, a in zip(tc["i"], tc["j"], tc["neck_radius"]):
@@ -79,9 +93,23 @@ def main(series_path, experiment_path):
                     hit += 1
                     neck_err.append((seg_necks[key] - a) / vox)
             seg_ids = set(truth_to_seg.values())
-            seg_matched_necks = sum(1 for (i, j) in seg_necks if i in seg_ids and j in seg_ids)
+            seg_to_truth = {s: t for t, s in truth_to_seg.items()}
+            truth_pairs = {tuple(sorted((int(i), int(j)))) for i, j, a in zip(tc["i"], tc["j"], tc["neck_radius"])
+                           if a > 0}
+            seg_matched_necks = [(i, j) for (i, j) in seg_necks if i in seg_ids and j in seg_ids]
+            true_necks = sum(1 for (i, j) in seg_matched_necks
+                             if tuple(sorted((seg_to_truth[i], seg_to_truth[j]))) in truth_pairs)
             recall = hit / truth_necks if truth_necks else float("nan")
-            precision = hit / seg_matched_necks if seg_matched_necks else float("nan")
+            precision = true_necks / len(seg_matched_necks) if seg_matched_necks else float("nan")
+            # Interior coordination over the same particles: matched truth spheres fully inside.
+            truth_count = {}
+            for i, j, a in zip(tc["i"], tc["j"], tc["neck_radius"]):
+                if a > 0:
+                    truth_count[int(i)] = truth_count.get(int(i), 0) + 1
+                    truth_count[int(j)] = truth_count.get(int(j), 0) + 1
+            inside_ids = [int(tp["id"][i]) for i in np.nonzero(inside)[0] if int(tp["id"][i]) in truth_to_seg]
+            z_in = np.mean([seg_count.get(truth_to_seg[t], 0) for t in inside_ids]) if inside_ids else float("nan")
+            z_in_truth = np.mean([truth_count.get(t, 0) for t in inside_ids]) if inside_ids else float("nan")
             n_truth = len(tp["id"])
             z_truth = 2.0 * sum(1 for a in tc["neck_radius"] if a > 0) / n_truth if n_truth else float("nan")
             rms = lambda e: float(np.sqrt(np.mean(np.square(e)))) if e else float("nan")
@@ -89,7 +117,7 @@ def main(series_path, experiment_path):
             print(f"{k:>5} {found:>3}/{n_inside:<3} {false:>6} {rms(centre_err):>15.4f} {rms(radius_err):>15.4f} "
                   f"{sg.attrs['density_voxels']:>8.4f} {tg.attrs['density_voxels']:>7.4f} "
                   f"{sg.attrs['coordination_all']:>6.2f} {z_truth:>7.2f} {truth_necks:>6} {recall:>7.3f} "
-                  f"{precision:>9.3f} {rms(neck_err):>12.3f} {ambiguous:>9}")
+                  f"{precision:>9.3f} {rms(neck_err):>12.3f} {ambiguous:>9} {z_in:>6.2f} {z_in_truth:>10.2f}")
 
 
 if __name__ == "__main__":

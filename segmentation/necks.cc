@@ -16,6 +16,12 @@ namespace tomosinter {
 
 namespace {
 
+// 2 ln B at which the connected model is taken (Kass & Raftery 1995: "strong" evidence, posterior
+// odds >= 20 with equal priors).
+constexpr double kStrongEvidence = 6.0;
+// Huber threshold of the bins' residuals (standard deviations) in the link-model fits.
+constexpr double kHuber = 3.0;
+
 // exp(-x) I0(x), x >= 0 (series below 30, asymptotic above).
 double ScaledBesselI0(double x) {
   if (x < 30.0) return std::exp(-x) * std::cyl_bessel_i(0.0, x);
@@ -75,84 +81,298 @@ std::vector<double> DiscBlurTable(double disc, double sigma, double r_max, doubl
   return t;
 }
 
+namespace {
+
+// Predicted in-disc masses of the axial bins for the pair's solid: the two spheres' discs and the
+// concave fillet of waist a, blurred in plane (tables) and along the link (Gaussian * bin box).
+// The pair may be moved along the link by u and its centre distance changed by e (sphere i at
+// t = u - e/2, sphere j at t = distance + u + e/2): the nuisance of the fitted spheres' errors.
+class LinkAreaModel {
+ public:
+  // axial_var (optional, per bin): variance of the bin's voxel positions along the link about its
+  // offset, added to sigma^2 (the offsets are then the voxels' mean positions); without it each bin
+  // is a uniform box of width `bin` about its offset.
+  LinkAreaModel(double r_i, double r_j, double distance, double sigma, const std::vector<double>& offsets,
+                const std::vector<const std::vector<double>*>& tables, double dr, double bin,
+                const std::vector<double>* axial_var = nullptr)
+      : r_i_(r_i), r_j_(r_j), distance_(distance), offsets_(offsets), tables_(tables), dr_(dr) {
+    const double s = std::max(sigma, 0.2);
+    dt_ = std::min(0.1, 0.2 * s);
+    for (std::size_t p = 0; p < offsets.size(); ++p) {
+      const double sp = axial_var ? std::sqrt(s * s + std::max(0.0, (*axial_var)[p])) : s;
+      const double box = axial_var ? 0.0 : bin;
+      const int half = static_cast<int>(std::ceil((4.0 * sp + 0.5 * box) / dt_));
+      std::vector<double> g(2 * half + 1);
+      double gsum = 0.0;
+      for (int k = -half; k <= half; ++k) {
+        const double u = k * dt_;
+        gsum += g[k + half] = box > 0 ? 0.5 * (std::erf((u + 0.5 * box) / (std::sqrt(2.0) * sp)) -
+                                               std::erf((u - 0.5 * box) / (std::sqrt(2.0) * sp)))
+                                      : std::exp(-0.5 * u * u / (sp * sp));
+      }
+      for (auto& x : g) x /= gsum;
+      g_.push_back(std::move(g));
+    }
+  }
+
+  double MaxWaist(double disc) const { return std::min(0.98 * std::min(r_i_, r_j_), disc); }
+  double Distance(double e) const { return distance_ + e; }
+
+  // Waist of the solid: the fillet's a, or the intersection circle of overlapping spheres (0 = apart).
+  double Waist(double a, double e) const {
+    const NeckFilletProfile f(r_i_, r_j_, Distance(e), a);
+    return std::max(f.valid ? a : 0.0, IntersectionCircleRadius(r_i_, r_j_, Distance(e)));
+  }
+
+  // sum_p of the Huber loss of the standardised residual sqrt(w_p) (areas_p - model_p) (the
+  // chi-square when every bin is within kHuber standard deviations).
+  double Chi2(double a, double u, double e, const std::vector<double>& areas, const std::vector<double>& w) const {
+    const double d = Distance(e), ci = u - 0.5 * e;
+    const NeckFilletProfile fillet(r_i_, r_j_, d, a);
+    double c = 0.0;
+    for (std::size_t p = 0; p < offsets_.size(); ++p) {
+      const std::vector<double>& table = *tables_[p];
+      const std::vector<double>& g = g_[p];
+      const int half = static_cast<int>(g.size() / 2);
+      double m = 0.0;
+      for (int k = -half; k <= half; ++k) {
+        const double t = offsets_[p] + k * dt_ - ci;
+        const double a2 = r_i_ * r_i_ - t * t, b2 = r_j_ * r_j_ - (d - t) * (d - t);
+        const double rf = fillet.Radius(t);
+        const double r2 = std::max({rf * rf, a2, b2, 0.0});
+        if (r2 <= 0.0) continue;  // mass(0) = 0
+        const double x = std::sqrt(r2) / dr_;
+        const std::size_t i = std::min(static_cast<std::size_t>(x), table.size() - 2);
+        const double f = std::min(1.0, x - static_cast<double>(i));
+        m += g[k + half] * (table[i] + f * (table[i + 1] - table[i]));
+      }
+      // Huber loss at kHuber standard deviations: a bin holding a marker hole or an unmasked part of
+      // another particle (off by 10 sd and more) must not decide the comparison.
+      const double z = std::abs(areas[p] - m) * std::sqrt(w[p]);
+      c += z <= kHuber ? z * z : 2.0 * kHuber * z - kHuber * kHuber;
+    }
+    return c;
+  }
+
+ private:
+  double r_i_, r_j_, distance_;
+  const std::vector<double>& offsets_;
+  const std::vector<const std::vector<double>*>& tables_;
+  double dr_, dt_ = 0.1;
+  std::vector<std::vector<double>> g_;  // axial kernel of each bin (step dt_, centred)
+};
+
+// Golden-section minimum of f on [lo, hi] (n iterations); returns the abscissa, *fmin its value.
+template <typename F>
+double GoldenMin(F&& f, double lo, double hi, int n, double* fmin) {
+  const double phi = 0.5 * (std::sqrt(5.0) - 1.0);
+  double x1 = hi - phi * (hi - lo), x2 = lo + phi * (hi - lo);
+  double f1 = f(x1), f2 = f(x2);
+  for (int it = 0; it < n; ++it) {
+    if (f1 < f2) {
+      hi = x2, x2 = x1, f2 = f1, x1 = hi - phi * (hi - lo), f1 = f(x1);
+    } else {
+      lo = x1, x1 = x2, f1 = f2, x2 = lo + phi * (hi - lo), f2 = f(x2);
+    }
+  }
+  *fmin = std::min(f1, f2);
+  return f1 < f2 ? x1 : x2;
+}
+
+// Coarse scan then golden section of the waist at fixed (u, e). Below the intersection-circle
+// radius the cost is flat: the smallest a of the flat minimum is returned.
+template <typename F>
+double ScanWaist(F&& cost, double amax, double* fmin) {
+  constexpr int kScan = 30;
+  int best = 0;
+  double best_c = cost(0.0);
+  for (int k = 1; k <= kScan; ++k) {
+    const double c = cost(amax * k / kScan);
+    if (c < best_c * (1.0 - 1e-9)) best_c = c, best = k;
+  }
+  if (best == 0) {
+    *fmin = best_c;
+    return 0.0;
+  }
+  double f = 0.0;
+  const double a = GoldenMin(cost, amax * (best - 1) / kScan, amax * std::min(kScan, best + 1) / kScan, 22, &f);
+  *fmin = std::min(f, best_c);
+  return f <= best_c ? a : amax * best / kScan;
+}
+
+// Levenberg-Marquardt on the pair's nuisance (u, e) at a fixed waist, within the bounds; returns the
+// cost. Forward differences (the cost is smooth in u and e apart from the fillet's span ends).
+template <typename F>
+double FitNuisance(F&& cost, double* u, double* e, double u_lo, double u_hi, double e_lo, double e_hi) {
+  double c = cost(*u, *e), lambda = 1e-3;
+  constexpr double kH = 0.01;
+  for (int it = 0; it < 12; ++it) {
+    // Gradient and Gauss-Newton-like curvature from a quadratic model of the cost (central differences).
+    const double cu1 = cost(*u + kH, *e), cu0 = cost(*u - kH, *e);
+    const double ce1 = cost(*u, *e + kH), ce0 = cost(*u, *e - kH);
+    const double cue = cost(*u + kH, *e + kH);
+    const double gu = (cu1 - cu0) / (2 * kH), ge = (ce1 - ce0) / (2 * kH);
+    double huu = (cu1 - 2 * c + cu0) / (kH * kH), hee = (ce1 - 2 * c + ce0) / (kH * kH);
+    const double hue = (cue - cu1 - ce1 + c) / (kH * kH);
+    huu = std::max(huu, 1e-9), hee = std::max(hee, 1e-9);
+    bool moved = false;
+    for (int tries = 0; tries < 6; ++tries) {
+      const double a11 = huu * (1 + lambda), a22 = hee * (1 + lambda), det = a11 * a22 - hue * hue;
+      if (!(det > 0)) {
+        lambda *= 10;
+        continue;
+      }
+      const double du = -(a22 * gu - hue * ge) / det, de = -(a11 * ge - hue * gu) / det;
+      const double nu = std::clamp(*u + du, u_lo, u_hi), ne = std::clamp(*e + de, e_lo, e_hi);
+      const double nc = cost(nu, ne);
+      if (nc < c) {
+        const double step = std::abs(nu - *u) + std::abs(ne - *e);
+        *u = nu, *e = ne, c = nc, lambda = std::max(1e-6, lambda * 0.3);
+        moved = step > 1e-4;
+        break;
+      }
+      lambda *= 10;
+    }
+    if (!moved) break;
+  }
+  return c;
+}
+
+}  // namespace
+
 double FitNeckRadius(double r_i, double r_j, double distance, double sigma, double disc,
                      const std::vector<double>& offsets, const std::vector<double>& areas,
-                     const std::vector<const std::vector<double>*>& tables, double dr, double bin) {
-  // Fine grid along the link for the axial kernel: Gaussian sigma convolved with the bin's box.
-  const double s = std::max(sigma, 0.2);
-  const double dt = std::min(0.05, 0.2 * s);
-  const int half = static_cast<int>(std::ceil((4.0 * s + 0.5 * bin) / dt));
-  std::vector<double> g(2 * half + 1);
-  double gsum = 0.0;
-  for (int k = -half; k <= half; ++k) {
-    const double u = k * dt;
-    gsum += g[k + half] = bin > 0 ? 0.5 * (std::erf((u + 0.5 * bin) / (std::sqrt(2.0) * s)) -
-                                           std::erf((u - 0.5 * bin) / (std::sqrt(2.0) * s)))
-                                  : std::exp(-0.5 * u * u / (s * s));
-  }
-  for (auto& x : g) x /= gsum;
-  auto mass = [&](const std::vector<double>& table, double r) {  // in-disc mass (table lookup)
-    const double u = r / dr;
-    const std::size_t k = std::min(static_cast<std::size_t>(u), table.size() - 2);
-    const double f = std::min(1.0, u - static_cast<double>(k));
-    return table[k] + f * (table[k + 1] - table[k]);
-  };
-  // Neck radius (and its cost) for the given centre distance.
-  auto solve = [&](double distance, double* cost_out) {
-    std::vector<std::vector<double>> sphere2(offsets.size(), std::vector<double>(g.size()));
-    for (std::size_t p = 0; p < offsets.size(); ++p)
-      for (int k = -half; k <= half; ++k) {
-        const double t = offsets[p] + k * dt;
-        const double a2 = r_i * r_i - t * t, b2 = r_j * r_j - (distance - t) * (distance - t);
-        sphere2[p][k + half] = std::max({a2, b2, 0.0});
-      }
-    auto cost = [&](double a) {
-      // The solid's radius profile: the two discs and the concave torus fillet of waist a between them.
-      const NeckFilletProfile fillet(r_i, r_j, distance, a);
-      double c = 0.0;
-      for (std::size_t p = 0; p < offsets.size(); ++p) {
-        double m = 0.0;
-        for (int k = -half; k <= half; ++k) {
-          const double rf = fillet.Radius(offsets[p] + k * dt);
-          m += g[k + half] * mass(*tables[p], std::sqrt(std::max(rf * rf, sphere2[p][k + half])));
-        }
-        const double r = m - areas[p];
-        c += r * r;
-      }
-      return c;
-    };
-    // Coarse scan then golden section. Below the intersection-circle radius the cost is flat: the
-    // smallest a of the flat minimum is returned (no neck beyond the spheres' own overlap).
-    const double amax = std::min(0.98 * std::min(r_i, r_j), disc);
-    const int n_scan = 30;
-    int best = 0;
-    double best_c = cost(0.0);
-    for (int k = 1; k <= n_scan; ++k) {
-      const double c = cost(amax * k / n_scan);
-      if (c < best_c * (1.0 - 1e-9)) best_c = c, best = k;
-    }
-    // Flat minimum: the spheres' own overlap explains the discs; the neck is their intersection circle.
-    if (best == 0) {
-      *cost_out = best_c;
-      return IntersectionCircleRadius(r_i, r_j, distance);
-    }
-    double lo = amax * (best - 1) / n_scan, hi = amax * std::min(n_scan, best + 1) / n_scan;
-    const double phi = 0.5 * (std::sqrt(5.0) - 1.0);
-    double x1 = hi - phi * (hi - lo), x2 = lo + phi * (hi - lo);
-    double f1 = cost(x1), f2 = cost(x2);
-    for (int it = 0; it < 22; ++it) {
-      if (f1 < f2) {
-        hi = x2, x2 = x1, f2 = f1, x1 = hi - phi * (hi - lo), f1 = cost(x1);
-      } else {
-        lo = x1, x1 = x2, f1 = f2, x2 = lo + phi * (hi - lo), f2 = cost(x2);
-      }
-    }
-    *cost_out = std::min(f1, f2);
-    return 0.5 * (lo + hi);
-  };
+                     const std::vector<const std::vector<double>*>& tables, double dr, double bin,
+                     const std::vector<double>* axial_var) {
+  const LinkAreaModel model(r_i, r_j, distance, sigma, offsets, tables, dr, bin, axial_var);
+  const std::vector<double> w(areas.size(), 1.0);
   double c = 0.0;
-  return solve(distance, &c);
+  const double a = ScanWaist([&](double x) { return model.Chi2(x, 0.0, 0.0, areas, w); }, model.MaxWaist(disc), &c);
+  // Flat minimum: the spheres' own overlap explains the discs; the neck is their intersection circle.
+  return a > 0.0 ? a : IntersectionCircleRadius(r_i, r_j, distance);
 }
+
+LinkModelComparison CompareNeckAndGap(double r_i, double r_j, double distance, double sigma, double disc,
+                                      const std::vector<double>& offsets, const std::vector<double>& areas,
+                                      const std::vector<double>& variances,
+                                      const std::vector<const std::vector<double>*>& tables, double dr,
+                                      double bin, const std::vector<double>* axial_var) {
+  LinkModelComparison out;
+  const LinkAreaModel model(r_i, r_j, distance, sigma, offsets, tables, dr, bin, axial_var);
+  std::vector<double> w(areas.size());
+  for (std::size_t p = 0; p < w.size(); ++p) w[p] = 1.0 / std::max(variances[p], 1e-12);
+  const int n = static_cast<int>(areas.size());
+  out.num_bins = n;
+  const double gap = distance - r_i - r_j;
+  // Nuisance bounds: the fitted spheres are good to ~0.1 voxel; +-1 voxel is generous.
+  constexpr double kShift = 1.0;
+  // Separated model: no fillet, centre distance free with a surface gap >= 0.
+  double u_gap = 0.0, e_gap = 0.0;
+  {
+    const double e_lo = std::max(-gap, -kShift), e_hi = e_lo + 2.0 * kShift;
+    double u = 0.0, e = std::clamp(0.0, e_lo, e_hi);
+    auto cost = [&](double uu, double ee) { return model.Chi2(0.0, uu, ee, areas, w); };
+    // Start from the best of a few gaps (the cost is not convex over a wide range of e).
+    double best = cost(u, e);
+    for (int k = 0; k <= 8; ++k) {
+      const double ek = e_lo + (e_hi - e_lo) * k / 8.0, ck = cost(0.0, ek);
+      if (ck < best) best = ck, e = ek;
+    }
+    out.chi2_gap = FitNuisance(cost, &u, &e, -kShift, kShift, e_lo, e_hi);
+    out.gap_vox = gap + e;
+    u_gap = u, e_gap = e;
+  }
+  // Connected model: waist a (fillet) and the nuisance; alternate the waist scan and the nuisance.
+  // Started at the fitted spheres, and again at the separated model's nuisance when that ends worse
+  // (the separated model is the connected one's limit a -> 0, so it can never fit better).
+  const double amax = model.MaxWaist(disc);
+  auto connected = [&](double u, double e, double* a_out, double* e_out) {
+    double c = 0.0;
+    double a = ScanWaist([&](double x) { return model.Chi2(x, u, e, areas, w); }, amax, &c);
+    for (int round = 0; round < 2; ++round) {
+      c = FitNuisance([&](double uu, double ee) { return model.Chi2(a, uu, ee, areas, w); }, &u, &e, -kShift,
+                      kShift, -kShift, kShift);
+      const double span = round == 0 ? 1.0 : 0.3;
+      double ca = 0.0;
+      const double lo = std::max(0.0, a - span), hi = std::min(amax, a + span);
+      const double a2 = GoldenMin([&](double x) { return model.Chi2(x, u, e, areas, w); }, lo, hi, 16, &ca);
+      if (ca < c) a = a2, c = ca;
+    }
+    *a_out = a, *e_out = e;
+    return c;
+  };
+  double a = 0.0, e = 0.0;
+  out.chi2_neck = connected(0.0, 0.0, &a, &e);
+  if (out.chi2_neck > out.chi2_gap) {
+    double a2 = 0.0, e2 = 0.0;
+    const double c2 = connected(u_gap, std::clamp(e_gap, -kShift, kShift), &a2, &e2);
+    if (c2 < out.chi2_neck) out.chi2_neck = c2, a = a2, e = e2;
+  }
+  out.neck_radius_vox = model.Waist(a, e);
+  out.neck_gap_vox = gap + e;
+  // A "connected" fit that is in fact apart (no fillet, no overlap) is the separated model.
+  if (out.neck_radius_vox <= 0.0) out.chi2_neck = std::max(out.chi2_neck, out.chi2_gap);
+  // 2 ln (Bayes factor) of the connected model (3 parameters) against the separated one (2), in the
+  // BIC approximation; chi-square scaled by the connected fit's reduced chi-square when above 1 (noise
+  // underestimated or model misfit: the comparison is not sharper than the fit).
+  const double scale = n > 3 ? std::max(1.0, out.chi2_neck / (n - 3)) : 1.0;
+  out.evidence = (out.chi2_gap - out.chi2_neck) / scale - std::log(static_cast<double>(std::max(n, 2)));
+  return out;
+}
+
+namespace {
+
+double RobustScale(std::vector<double>& x) {
+  if (x.size() < 20) return 0.0;
+  const auto mid = x.begin() + static_cast<std::ptrdiff_t>(x.size() / 2);
+  std::nth_element(x.begin(), mid, x.end());
+  const double med = *mid;
+  for (auto& y : x) y = std::abs(y - med);
+  std::nth_element(x.begin(), mid, x.end());
+  return 1.4826 * *mid;
+}
+
+}  // namespace
+
+template <typename T>
+NoiseLevels EstimateNoise(const Volume<T>& v, const std::vector<SphereVox>& spheres, const GreyLevels& levels,
+                          double sigma) {
+  const Sampler<T> sampler(v, levels, false);
+  const std::vector<Vec3> dirs = FibonacciDirections(96);
+  std::vector<double> solid, pore;
+  const double u0 = 3.0 * sigma + 1.0;
+  const std::size_t n = std::min<std::size_t>(spheres.size(), 300);
+  for (std::size_t k = 0; k < n; ++k) {
+    const SphereVox& sp = spheres[k];
+    std::vector<std::size_t> near;
+    for (std::size_t j = 0; j < spheres.size(); ++j)
+      if (j != k && (spheres[j].centre_vox - sp.centre_vox).norm() < sp.radius_vox + spheres[j].radius_vox + 2.0 * u0 + 4.0)
+        near.push_back(j);
+    for (const Vec3& dir : dirs)
+      for (int step = 0; step < 3; ++step)
+        for (const int side : {-1, 1}) {
+          const double r = sp.radius_vox + side * (u0 + step);
+          if (r < 1.0) continue;
+          const Vec3 q = (sp.centre_vox + r * dir).array().round();
+          if ((q.array() < 0).any() || q.x() > v.nx() - 1 || q.y() > v.ny() - 1 || q.z() > v.nz() - 1) continue;
+          bool skip = false;
+          for (std::size_t j : near)
+            if ((q - spheres[j].centre_vox).norm() < spheres[j].radius_vox + u0) skip = true;
+          if (skip) continue;
+          const double f = sampler.Voxel(static_cast<std::int64_t>(q.x()), static_cast<std::int64_t>(q.y()),
+                                         static_cast<std::int64_t>(q.z()));
+          (side < 0 ? solid : pore).push_back(f);
+        }
+  }
+  NoiseLevels out;
+  out.solid = RobustScale(solid);
+  out.pore = RobustScale(pore);
+  return out;
+}
+
+template NoiseLevels EstimateNoise(const Volume<std::uint8_t>&, const std::vector<SphereVox>&, const GreyLevels&, double);
+template NoiseLevels EstimateNoise(const Volume<std::uint16_t>&, const std::vector<SphereVox>&, const GreyLevels&, double);
+template NoiseLevels EstimateNoise(const Volume<float>&, const std::vector<SphereVox>&, const GreyLevels&, double);
 
 template <typename T>
 double EstimateDataSigma(const Volume<T>& v, const std::vector<SphereVox>& spheres, const GreyLevels& levels,
@@ -240,7 +460,14 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
   constexpr double kTableStep = 0.05;
   const double r_table_max = rmax + 1.0;
   const double s = std::max(sigma, 0.2);
-  constexpr double kBin = 0.5;  // axial bin width (voxels)
+  constexpr double kBin = 1.0;  // axial bin width (voxels)
+  // Voxel noise of the data (fraction units) for the bins' variances; when it cannot be measured (no
+  // sphere with voxels clear of its neighbours) the histogram's peak widths, else SNR 10.
+  NoiseLevels noise = EstimateNoise(v, spheres, levels, s);
+  const double contrast = std::abs(levels.solid - levels.pore);
+  if (!(noise.solid > 0.0)) noise.solid = levels.solid_sigma > 0 && contrast > 0 ? levels.solid_sigma / contrast : 0.1;
+  if (!(noise.pore > 0.0)) noise.pore = levels.pore_sigma > 0 && contrast > 0 ? levels.pore_sigma / contrast : noise.solid;
+  const double noise_s2 = noise.solid * noise.solid, noise_p2 = noise.pore * noise.pore;
 #pragma omp parallel
   {
   std::map<int, std::vector<double>> tables;
@@ -279,7 +506,7 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
     }
     pc.link_min_fraction = link_min;
     // Axial bins of the voxels inside the cylinder (radius disc) about the link, around the plane.
-    const double half_len = 2.5 * s + 1.5;
+    const double half_len = 3.0 * s + 2.0;
     const int nbins = static_cast<int>(std::ceil(2.0 * half_len / kBin));
     const double z_lo = x_plane - 0.5 * nbins * kBin;
     const Vec3 p0 = a.centre_vox + z_lo * n, p1 = a.centre_vox + (z_lo + nbins * kBin) * n;
@@ -320,9 +547,36 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
     if (disc < 2.5) inside = false;
     const int nrings = std::max(1, static_cast<int>(std::lround(disc / kRing)));
     std::vector<double> fsum(nbins * nrings, 0.0), fcount(nbins * nrings, 0.0);
+    std::vector<double> tsum(nbins * nrings, 0.0), t2sum(nbins * nrings, 0.0);  // voxel positions
     std::vector<int> keep(nbins, nrings);
     const Vec3 box_lo = (p0.cwiseMin(p1).array() - disc).max(0.0),
                box_hi = (p0.cwiseMax(p1).array() + disc).min(Eigen::Array3d(ext[0], ext[1], ext[2]));
+    // Marker holes (and other pores) inside the pair's spheres: voxels sigma + 1.5 below a fitted
+    // surface (the model reads >= 0.98 there, 3x3x3 means) whose 3x3x3 mean reads below 0.8 (4
+    // noise sigmas of the mean even at SNR 5). The model has no holes, so voxels within 2 sigma + 0.5
+    // of one are left out (the blur of a hole reaches ~2 % of the contrast there; a wider mask cut the
+    // bins near the plane): a hole in a cap read as missing solid and hid small necks (2 holes per
+    // sphere in the bundled sample put one in ~1/4 of the cylinders).
+    std::vector<Vec3> holes;
+    const double deep = s + 1.5, hole_reach2 = std::pow(2.0 * s + 0.5, 2);
+    auto box_mean = [&](std::int64_t x, std::int64_t y, std::int64_t z) {
+      double sum = 0.0;
+      int cnt = 0;
+      for (std::int64_t dz = std::max<std::int64_t>(0, z - 1); dz <= std::min<std::int64_t>(v.nz() - 1, z + 1); ++dz)
+        for (std::int64_t dy = std::max<std::int64_t>(0, y - 1); dy <= std::min<std::int64_t>(v.ny() - 1, y + 1); ++dy)
+          for (std::int64_t dx = std::max<std::int64_t>(0, x - 1); dx <= std::min<std::int64_t>(v.nx() - 1, x + 1); ++dx)
+            sum += sampler.Voxel(dx, dy, dz), ++cnt;
+      return sum / cnt;
+    };
+    if (inside) {
+      for (std::int64_t z = static_cast<std::int64_t>(std::ceil(box_lo.z())); z <= static_cast<std::int64_t>(box_hi.z()); ++z)
+        for (std::int64_t y = static_cast<std::int64_t>(std::ceil(box_lo.y())); y <= static_cast<std::int64_t>(box_hi.y()); ++y)
+          for (std::int64_t x = static_cast<std::int64_t>(std::ceil(box_lo.x())); x <= static_cast<std::int64_t>(box_hi.x()); ++x) {
+            const Vec3 q(x, y, z);
+            const double depth = std::max(a.radius_vox - (q - a.centre_vox).norm(), b.radius_vox - (q - b.centre_vox).norm());
+            if (depth >= deep && sampler.Voxel(x, y, z) < 0.9 && box_mean(x, y, z) < 0.8) holes.push_back(q);
+          }
+    }
     if (inside) {
       for (std::int64_t z = static_cast<std::int64_t>(std::ceil(box_lo.z())); z <= static_cast<std::int64_t>(box_hi.z()); ++z)
         for (std::int64_t y = static_cast<std::int64_t>(std::ceil(box_lo.y())); y <= static_cast<std::int64_t>(box_hi.y()); ++y)
@@ -334,6 +588,11 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
             const double rho2 = q.squaredNorm() - t * t;
             if (rho2 >= disc * disc) continue;
             bool masked = false;
+            for (const Vec3& h : holes)
+              if ((Vec3(x, y, z) - h).squaredNorm() < hole_reach2) {
+                masked = true;
+                break;
+              }
             for (std::int64_t o3 : others) {
               const double reach = spheres[o3].radius_vox + pad;
               if ((Vec3(x, y, z) - spheres[o3].centre_vox).squaredNorm() < reach * reach) {
@@ -345,6 +604,8 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
             const int ring = std::min(nrings - 1, static_cast<int>(std::sqrt(std::max(0.0, rho2)) / kRing));
             fsum[k * nrings + ring] += sampler.Voxel(x, y, z);
             fcount[k * nrings + ring] += 1.0;
+            tsum[k * nrings + ring] += t;
+            t2sum[k * nrings + ring] += t * t;
           }
       // Fill empty rings near the axis (few voxels there) from the nearest filled ring within
       // kBorrow; else the bin's cylinder is cut inside the empty ring.
@@ -361,50 +622,76 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
           }
           fsum[k * nrings + r] = fsum[k * nrings + src];
           fcount[k * nrings + r] = fcount[k * nrings + src];
+          tsum[k * nrings + r] = tsum[k * nrings + src];
+          t2sum[k * nrings + r] = t2sum[k * nrings + src];
         }
     }
-    // Axial bins' areas out to min(bin's cut, max_rings) rings, and the fit on them.
-    auto fit = [&](int max_rings, bool* ok) {
-      std::vector<double> offsets, areas;
+    // Axial bins' areas out to min(bin's cut, max_rings) rings, with their noise variances.
+    struct Bins {
+      std::vector<double> offsets, areas, variances, axial_var;  // axial_var: about the voxels' mean t
       std::vector<const std::vector<double>*> tabs;
       double disc_max = 0.0;
+    };
+    auto gather = [&](int max_rings, Bins* b) {
       for (int k = 0; k < nbins && inside; ++k) {
         const int rings = std::min(keep[k], max_rings);
         const double disc_k = rings * kRing;
         if (disc_k < 2.5) continue;
-        double area = 0.0;
+        double area = 0.0, var = 0.0, wsum = 0.0, wt = 0.0, wt2 = 0.0;
         for (int r = 0; r < rings; ++r) {
           // Mean solid fraction times the exact ring area (removes the lattice count of the ring).
-          const double r0 = r * kRing, r1 = r0 + kRing;
-          area += fsum[k * nrings + r] / fcount[k * nrings + r] * kPi * (r1 * r1 - r0 * r0);
+          const double r0 = r * kRing, r1 = r0 + kRing, ring_area = kPi * (r1 * r1 - r0 * r0);
+          const double f = fsum[k * nrings + r] / fcount[k * nrings + r];
+          area += f * ring_area;
+          // Per-voxel variance between the pore's and the solid's (linear in the solid fraction).
+          const double fc = std::clamp(f, 0.0, 1.0);
+          var += ring_area * ring_area * (noise_p2 * (1.0 - fc) + noise_s2 * fc) / fcount[k * nrings + r];
+          // Each voxel weighs ring_area / count in the area: its position weighs the same.
+          const double wv = ring_area / fcount[k * nrings + r];
+          wsum += ring_area, wt += wv * tsum[k * nrings + r], wt2 += wv * t2sum[k * nrings + r];
         }
-        offsets.push_back(z_lo + (k + 0.5) * kBin);
-        areas.push_back(area);
-        tabs.push_back(&TableFor(disc_k, r_table_max));
-        disc_max = std::max(disc_max, disc_k);
+        const double tm = wt / wsum;
+        b->offsets.push_back(tm);
+        b->axial_var.push_back(std::max(0.0, wt2 / wsum - tm * tm));
+        b->areas.push_back(area);
+        b->variances.push_back(var);
+        b->tabs.push_back(&TableFor(disc_k, r_table_max));
+        b->disc_max = std::max(b->disc_max, disc_k);
       }
-      *ok = inside && offsets.size() >= 4;
-      return *ok ? FitNeckRadius(a.radius_vox, b.radius_vox, d, s, disc_max, offsets, areas, tabs, kTableStep, kBin)
-                 : 0.0;
+      return inside && b->offsets.size() >= 4;
     };
-    pc.neck_radius_vox = fit(nrings, &pc.measured);
-    if (pc.measured) {
-      // Refit within a + 3 sigma + 1 of the axis: the rings beyond carry no neck signal, only noise
-      // (the area noise grows with the cylinder radius), which matters most for small necks.
-      const int rings = static_cast<int>(std::ceil((pc.neck_radius_vox + 3.0 * s + 1.0) / kRing));
-      bool ok = false;
-      if (rings < nrings) {
-        const double a2 = fit(std::max(rings, static_cast<int>(std::ceil(2.5 / kRing))), &ok);
-        if (ok) pc.neck_radius_vox = a2;
-      }
-    }
+    // First the waist at the fitted spheres over the whole cylinder; it sets the radius within which
+    // the neck signal lies (a + 3 sigma + 1: the rings beyond carry noise only).
+    Bins all;
+    pc.measured = gather(nrings, &all);
+    double a_fixed = 0.0;
+    if (pc.measured)
+      a_fixed = FitNeckRadius(a.radius_vox, b.radius_vox, d, s, all.disc_max, all.offsets, all.areas, all.tabs,
+                              kTableStep, kBin, &all.axial_var);
     inside = pc.measured;
-    const bool neck = inside && pc.neck_radius_vox >= o.min_neck_radius_vox && link_min >= o.solid_fraction_min;
+    LinkModelComparison cmp;
+    if (inside) {
+      const int rings = std::clamp(static_cast<int>(std::ceil((a_fixed + 3.0 * s + 1.0) / kRing)),
+                                   static_cast<int>(std::ceil(2.5 / kRing)), nrings);
+      Bins near;
+      const Bins* use = rings < nrings && gather(rings, &near) ? &near : &all;
+      cmp = CompareNeckAndGap(a.radius_vox, b.radius_vox, d, s, use->disc_max, use->offsets, use->areas,
+                              use->variances, use->tabs, kTableStep, kBin, &use->axial_var);
+      pc.gap_fit_vox = cmp.gap_vox;
+      pc.evidence = cmp.evidence;
+      pc.neck_radius_vox = cmp.neck_radius_vox;
+    }
+    // Connected when the evidence is strong (2 ln B >= 6: posterior odds >= 20 at equal priors).
+    const bool connected = inside && cmp.evidence >= kStrongEvidence && cmp.neck_radius_vox > 0.0;
+    const bool neck = connected && pc.neck_radius_vox >= o.min_neck_radius_vox && link_min >= o.solid_fraction_min;
     if (neck) {
       pc.flags = kContactNeck;
     } else if (!inside && pc.overlap_vox >= o.ambiguous_gap_vox && link_min >= o.solid_fraction_min) {
       pc.flags = kContactNone;  // neck not measurable (volume border) but the spheres clearly overlap
-    } else if (gap < o.ambiguous_gap_vox) {
+    } else if (connected || (inside ? cmp.gap_vox < o.ambiguous_gap_vox || cmp.evidence > 0.0
+                                    : gap < o.ambiguous_gap_vox)) {
+      // Connected below the counting limit, a fitted gap below ambiguous_gap_vox, or the connected
+      // model favoured without strong evidence: neither counted as a contact nor as a gap.
       pc.flags = kContactAmbiguous;
     } else {
       pc.flags = 0xFFFFFFFFu;  // dropped below

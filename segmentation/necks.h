@@ -1,22 +1,24 @@
 // Contacts and necks between fitted spheres (voxel units). Candidate pairs come from the centre
 // distance (surface gap below ContactOptions::search_gap_vox). For each pair, the voxels inside a
-// cylinder of radius 0.75 min(R) about the link, within +-(2.5 sigma + 1.5) of the radical plane, are
-// binned by axial position (bins of 0.5 voxel): each bin's mean solid fraction times the disc area
-// is the cross-section area A(t) of the solid as the data see it. The neck radius a is fitted so that
-// the model cross-section max(r_f(t), r_i(t), r_j(t)) (discs of the fitted spheres and of the torus
-// fillet of waist a, NeckFilletProfile), blurred in its plane
-// (Rice distribution, cut at the cylinder) and along the link (Gaussian * bin box) with the data's
-// edge sigma (PSF + partial volume, no interpolation), matches A(t). Without the model the blur
-// inflates the mid-plane area by ~2 (R_i + R_j) sigma / sqrt(2 pi). Voxels within 2.5 sigma + 0.5 of
-// any other fitted sphere are masked out (a common neighbour reaching into the cylinder read as neck
-// material: false necks between near-touching pairs); each bin's area is then summed over rings of
-// the axisymmetric solid from their unmasked means, out to the bin's first empty ring. The fit is
-// repeated within a + 3 sigma + 1 of the axis, where the neck signal is (less noise).
-// A neck is confirmed when a >= min_neck_radius_vox and the solid fraction along the link stays
-// above solid_fraction_min. Where the cylinder leaves the volume the neck is not measured: a pair
-// overlapping by >= ambiguous_gap_vox with a solid link is kept as a contact without kContactNeck.
-// Other unconfirmed pairs with a gap below ambiguous_gap_vox are kept with kContactAmbiguous; the
-// rest are dropped.
+// cylinder of radius 0.75 min(R) about the link, within +-(3 sigma + 2) of the radical plane, are
+// binned by axial position (bins of 1 voxel; each bin at its voxels' mean position, their spread
+// added to the axial blur) and radius (rings of 0.5 voxel): each bin's area A(t) is the sum of the
+// rings' mean solid fractions times their exact areas, out to the bin's first empty ring. Voxels
+// within 2.5 sigma + 0.5 of any other fitted sphere are masked out (a common neighbour reaching into
+// the cylinder read as neck material), and so are voxels within 2 sigma + 0.5 of a marker hole (a
+// pore sigma + 1.5 below a fitted surface). The model cross-section max(r_f(t), r_i(t), r_j(t))
+// (discs of the fitted spheres and of the torus fillet of waist a, NeckFilletProfile), blurred in its
+// plane (Rice distribution, cut at the cylinder) and along the link (Gaussian) with the data's edge
+// sigma (PSF + partial volume), predicts A(t). Two models are fitted to the bins, weighted by their
+// noise variances (EstimateNoise), with the pair's position along the link and its centre distance
+// free (the fitted spheres' errors): separated (gap g >= 0) and connected (waist a > 0, or
+// overlapping spheres); CompareNeckAndGap. A pair is connected when 2 ln B >= 6 (strong evidence);
+// a confirmed neck (kContactNeck) also needs a >= min_neck_radius_vox and a link solid fraction above
+// solid_fraction_min. Connected pairs below those, pairs whose fitted gap is below
+// ambiguous_gap_vox, and pairs where the connected model is favoured without strong evidence are
+// kContactAmbiguous; the rest are dropped. Where the cylinder leaves the volume the neck is not
+// measured: a pair overlapping by >= ambiguous_gap_vox with a solid link is kept as a contact
+// without kContactNeck, one with a gap below ambiguous_gap_vox is ambiguous.
 #pragma once
 
 #include <cstdint>
@@ -41,6 +43,8 @@ struct PairContact {
   double link_min_fraction = 0.0; // lowest solid fraction along the link between the surfaces
   bool measured = false;          // false: the discs left the volume
   std::uint32_t flags = 0;        // kContactNeck | kContactAmbiguous
+  double gap_fit_vox = 0.0;       // surface gap of the best separated model (>= 0; measured pairs)
+  double evidence = 0.0;          // 2 ln Bayes factor, connected against separated (measured pairs)
 };
 
 // Radius profile of a sinter neck's concave fillet (a torus, the classic two-sphere neck geometry of
@@ -63,10 +67,43 @@ std::vector<double> DiscBlurTable(double disc, double sigma, double r_max, doubl
 // Neck radius from plane integrals (see above); exposed for tests. `plane_offsets` are positions
 // along the link from c_i, `areas` the integrated solid fraction of each disc of radius `disc`;
 // `tables[p]` = DiscBlurTable(disc_p, sigma, >= max radius, dr) for the cylinder radius disc_p of
-// plane p (<= `disc`); `bin` the axial bin width (0 = planes).
+// plane p (<= `disc`); `bin` the axial bin width (0 = planes). `axial_var` (optional, per plane):
+// the variance of the bin's voxel positions along the link about its offset (then the voxels' mean
+// position), which replaces the box of width `bin`.
 double FitNeckRadius(double r_i, double r_j, double distance, double sigma_vox, double disc,
                      const std::vector<double>& plane_offsets, const std::vector<double>& areas,
-                     const std::vector<const std::vector<double>*>& tables, double dr, double bin);
+                     const std::vector<const std::vector<double>*>& tables, double dr, double bin,
+                     const std::vector<double>* axial_var = nullptr);
+
+// Model comparison on the link (see MeasureContacts): the separated model (two spheres, surface gap
+// g >= 0) and the connected one (fillet of waist a, or overlapping spheres), both with the pair's
+// position along the link and centre distance free (the fitted spheres' errors, up to 1 voxel),
+// fitted to the bins' areas with weights 1 / variances. evidence = 2 ln B (BIC: the chi-square
+// difference, scaled by the connected fit's reduced chi-square when above 1, less ln(bins) for the
+// waist); > 0 favours the connected model.
+struct LinkModelComparison {
+  double chi2_gap = 0.0, chi2_neck = 0.0;
+  double gap_vox = 0.0;          // fitted surface gap of the separated model (>= 0)
+  double neck_radius_vox = 0.0;  // waist of the connected model: max(a, intersection circle)
+  double neck_gap_vox = 0.0;     // surface gap of the connected model's spheres (< 0 overlapping)
+  double evidence = 0.0;
+  int num_bins = 0;
+};
+LinkModelComparison CompareNeckAndGap(double r_i, double r_j, double distance, double sigma_vox, double disc,
+                                      const std::vector<double>& plane_offsets, const std::vector<double>& areas,
+                                      const std::vector<double>& variances,
+                                      const std::vector<const std::vector<double>*>& tables, double dr, double bin,
+                                      const std::vector<double>* axial_var = nullptr);
+
+// Noise of the voxel data (solid-fraction units) in the solid and in the pore: robust (MAD) scale of
+// voxels 3 sigma + 1 to 3 sigma + 3 inside and outside the fitted surfaces of up to 300 spheres, away
+// from neighbours. {0, 0} when there are no such voxels.
+struct NoiseLevels {
+  double pore = 0.0, solid = 0.0;
+};
+template <typename T>
+NoiseLevels EstimateNoise(const Volume<T>& v, const std::vector<SphereVox>& spheres, const GreyLevels& levels,
+                          double sigma_vox);
 
 // Edge blur of the data itself (PSF + partial volume, no interpolation): an erf fitted to the voxel
 // values against their distance from the fitted surface, over shells of up to 300 spheres.

@@ -1,6 +1,8 @@
 // Segmentation benchmark: speed (voxels/s, particles/s, peak memory) on a large necked lattice, the
 // error curves versus SNR and blur, and refinement settings (profiles, iterations, interpolation).
 // Usage: segmentation_bench [edge_voxels=256] [threads=2] [radius_vox=10] [speed_only=0] [slab_budget_mib=0]
+//        [model_neighbours=0] (sets segmentation.refine.model_neighbours for the speed run)
+//        segmentation_bench cases [threads=2] [model_neighbours=0]   (the independent-cases table only)
 // (slab_budget_mib > 0 sets segmentation.slabs.memory_budget_bytes, to show slab-bounded memory).
 #include <chrono>
 #include <cmath>
@@ -11,6 +13,7 @@
 #include <omp.h>
 
 #include "phantom/render.h"
+#include "packing_scene.h"
 #include "scene.h"
 #include "segmentation/segment.h"
 
@@ -113,12 +116,62 @@ bool ReadCachedScan(const std::string& path, AnyVolume* scan) {
 
 }  // namespace
 
+// Independent cases: lattices of R = 8, 15, 30 and random (force-biased) sintered packings of
+// R = 10 and 15 (packing_scene.h: random neighbour directions, 6-10 contacts, Coble necks
+// a/R 0.2-0.5), two marker holes per sphere, at every blur and SNR of the range.
+void IndependentCases(bool model_neighbours) {
+  std::printf("independent cases (two markers per sphere, refine.model_neighbours = %d): case blur snr -> found/truth, extra, centre rms, radius rms (vox; spheres not cut by the faces), refine CPU s\n",
+              model_neighbours ? 1 : 0);
+  SegmentationOptions o;
+  o.refine.model_neighbours = model_neighbours;
+  struct Case {
+    const char* name;
+    bool packing;
+    double radius;
+  };
+  const Case cases[] = {{"lattice R 8", false, 8.0},  {"lattice R 15", false, 15.0}, {"lattice R 30", false, 30.0},
+                        {"packing R 10", true, 10.0}, {"packing R 15", true, 15.0}};
+  for (const Case& c : cases)
+    for (double blur : {0.7, 1.0, 1.5})
+      for (double snr : {5.0, 10.0, 20.0}) {
+        testing::LatticeScene scene;
+        if (c.packing) {
+          testing::PackingSceneOptions po;
+          const auto e = static_cast<std::int64_t>(std::ceil(9.6 * c.radius));
+          po.shape = {e, e, e};
+          po.radius_vox = c.radius;
+          po.blur = blur;
+          po.snr = snr;
+          po.seed = 5;
+          scene = testing::MakePacking(po);
+        } else {
+          const int nx = c.radius > 20 ? 2 : 4, ny = c.radius > 20 ? 2 : 3;
+          const auto e = static_cast<std::int64_t>(std::ceil(nx * (2.1 * c.radius + 3.0) + 8.0));
+          scene = testing::MakeLattice({e, e, e}, nx, ny, ny, c.radius, 0.1, 0.5, 1.0, 3.0, 2, 17);
+          scene.render.imaging.psf_sigma_vox = blur;
+          scene.render.imaging.snr = snr;
+        }
+        const VolumeF32 v = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, scene.render);
+        const auto res = SegmentScan(v, o);
+        const Errors e = Compare(scene.particles, res.scan.particles, 1e-6);
+        std::printf("  %-12s blur %.1f snr %4.0f: %d/%d extra %d  centre %.4f  radius %.4f  refine %.2f s CPU\n", c.name, blur,
+                    snr, e.found, e.truth, e.extra, e.centre_rms, e.radius_rms, res.summary.cpu_s.at("refine"));
+        std::fflush(stdout);
+      }
+}
+
 int main(int argc, char** argv) {
+  if (argc > 1 && std::string(argv[1]) == "cases") {
+    omp_set_num_threads(argc > 2 ? std::atoi(argv[2]) : 2);
+    IndependentCases(argc > 3 && std::atoi(argv[3]) != 0);
+    return 0;
+  }
   const std::int64_t edge = argc > 1 ? std::atoll(argv[1]) : 256;
   const int threads = argc > 2 ? std::atoi(argv[2]) : 2;
   const double radius = argc > 3 ? std::atof(argv[3]) : 10.0;
   const bool speed_only = argc > 4 && std::atoi(argv[4]) != 0;
   const std::int64_t slab_budget_mib = argc > 5 ? std::atoll(argv[5]) : 0;
+  const bool model_neighbours = argc > 6 && std::atoi(argv[6]) != 0;
   omp_set_num_threads(threads);
   using Clock = std::chrono::steady_clock;
   // 1. Speed on a uint16 scan: lattice of R ~ 10 spheres (necks a/R = 0.3), SNR 10, blur 1.
@@ -145,6 +198,7 @@ int main(int argc, char** argv) {
     SegmentationOptions o;
     o.threads = threads;
     if (slab_budget_mib > 0) o.slabs.memory_budget_bytes = slab_budget_mib << 20;
+    o.refine.model_neighbours = model_neighbours;
     t0 = Clock::now();
     const auto res = SegmentScan(scan, o);
     const double t = std::chrono::duration<double>(Clock::now() - t0).count();

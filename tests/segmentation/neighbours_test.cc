@@ -1,0 +1,65 @@
+// The voxel fit with modelled neighbours (segmentation.refine.model_neighbours) on a dense cluster:
+// a sphere with six sintered neighbours (necks a/R = 0.4), two marker holes per sphere, where the
+// masking of R_k + 3 sigma + 1 about every neighbour leaves almost none of its shell.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "scene.h"
+#include "segmentation/segment.h"
+
+namespace tomosinter {
+namespace {
+
+testing::LatticeScene MakeCluster(double blur, double snr, unsigned seed) {
+  testing::LatticeScene s;
+  const double vs = 1e-6, r = 9.0, h = 0.4;  // overlap h, neck a = 0.4 R (> the intersection circle)
+  const Vec3 c0(36.3, 35.8, 36.1);
+  s.particles.Add(0, c0 * vs, r * vs);
+  const Vec3 dirs[6] = {Vec3::UnitX(), -Vec3::UnitX(), Vec3::UnitY(), -Vec3::UnitY(), Vec3::UnitZ(), -Vec3::UnitZ()};
+  for (int k = 0; k < 6; ++k) {
+    s.particles.Add(k + 1, (c0 + (2.0 * r - h) * dirs[k]) * vs, r * vs);
+    s.contacts.Add(0, k + 1, h * vs, 0.4 * r * vs, kContactNeck);
+  }
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g(0.0, 1.0);
+  for (int id = 0; id < 7; ++id)
+    for (int m = 0; m < 2; ++m) s.markers.Add(id, Vec3(g(rng), g(rng), g(rng)).normalized(), 2.5 * vs, 3.5 * vs);
+  s.render.shape = {72, 72, 72};
+  s.render.voxel_size_m = vs;
+  s.render.apply_imaging = true;
+  s.render.imaging.pore_grey = 0.1;
+  s.render.imaging.solid_grey = 1.0;
+  s.render.imaging.psf_sigma_vox = blur;
+  s.render.imaging.noise = phantom::NoiseKind::kGaussian;
+  s.render.imaging.snr = snr;
+  s.render.imaging.seed = seed;
+  return s;
+}
+
+TEST(SegmentationNeighbours, CentralSphereOfADenseClusterIsFitted) {
+  double e_c = 0.0, e_r = 0.0;
+  int n = 0;
+  for (unsigned seed : {3u, 4u}) {
+    auto scene = MakeCluster(1.0, 10.0, seed);
+    const VolumeF32 v = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, scene.render);
+    SegmentationOptions o;
+    o.refine.model_neighbours = true;
+    const auto res = SegmentScan(v, o);
+    ASSERT_EQ(res.scan.particles.size(), 7);
+    const auto [k, d] = testing::NearestSphere(res.scan.particles, scene.particles.position_m[0]);
+    ASSERT_GE(k, 0);
+    e_c += std::pow(d / 1e-6, 2);
+    e_r += std::pow((res.scan.particles.radius_m[k] - scene.particles.radius_m[0]) / 1e-6, 2);
+    ++n;
+  }
+  // SNR 10, blur 1: the 0.05 voxel for the centre. The radius is not there yet: measured
+  // +0.081 and +0.085 voxel (masking mode: -0.043 and +0.013), an open bias of the neck-zone masking
+  // with six necks; the bound only guards against a gross failure.
+  EXPECT_LT(std::sqrt(e_c / n), 0.05);
+  EXPECT_LT(std::sqrt(e_r / n), 0.15);
+}
+
+}  // namespace
+}  // namespace tomosinter
