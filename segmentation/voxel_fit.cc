@@ -1,0 +1,529 @@
+#include "segmentation/voxel_fit.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <unordered_map>
+
+#include <Eigen/Dense>
+
+#include "core/units.h"
+#include "segmentation/sampler.h"
+
+
+namespace tomosinter::refine_detail {
+namespace {
+
+// Grey value (solid fraction) at distance u from the centre of a ball of radius R blurred by an
+// isotropic 3-D Gaussian sigma (exact radial integral of the Gaussian over the ball), with its
+// derivatives in u, R and sigma.
+struct BallValue {
+  double f, du, dr, ds;
+};
+BallValue BlurredBall(double u_in, double r, double s) {
+  const double u = std::max(u_in, 1e-3);
+  const double c = 1.0 / std::sqrt(2.0 * kPi);
+  const double k = 1.0 / (std::sqrt(2.0) * s), s2 = s * s;
+  const double e1 = std::exp(-0.5 * (u - r) * (u - r) / s2), e2 = std::exp(-0.5 * (u + r) * (u + r) / s2);
+  const double g = c * s / u;
+  BallValue b;
+  b.f = 0.5 * (std::erf((r - u) * k) + std::erf((r + u) * k)) - g * (e1 - e2);
+  b.du = c / s * (e2 - e1) + g / u * (e1 - e2) + g * ((u - r) * e1 - (u + r) * e2) / s2;
+  b.dr = c * r / (u * s) * (e1 - e2);
+  b.ds = -c * ((r - u) * e1 + (r + u) * e2) / s2 - c / u * (e1 - e2) -
+         g * (e1 * (u - r) * (u - r) - e2 * (u + r) * (u + r)) / (s2 * s);
+  return b;
+}
+
+// Radial profile of the blurred ball at fixed (R, sigma) tabulated over t = u - R (step h, linear
+// interpolation): one exact evaluation per table node and iteration instead of one per voxel. The
+// profile's error (<= h^2 / 8 |f''| ~ 1e-4 of the contrast at h = 1/32, sigma >= 0.2) is far below
+// the noise; the derivatives only steer Gauss-Newton, their interpolation error does not move the
+// fixed point.
+class BallTable {
+ public:
+  static constexpr double kStep = 1.0 / 32.0;
+  void Build(double r, double s, double t_lo, double t_hi) {
+    t0_ = t_lo;
+    const int n = static_cast<int>(std::ceil((t_hi - t_lo) / kStep)) + 2;
+    v_.resize(static_cast<std::size_t>(n));
+    for (int k = 0; k < n; ++k) {
+      const double u = r + t_lo + k * kStep;
+      v_[k] = BlurredBall(u, r, s);
+    }
+    last_ = n - 1.000001;
+  }
+  // t must lie in [t_lo, t_hi] of the last Build (clamped otherwise).
+  BallValue At(double t) const {
+    const double x = std::clamp((t - t0_) * (1.0 / kStep), 0.0, last_);
+    const int k = static_cast<int>(x);
+    const double w = x - k;
+    const BallValue& a = v_[k];
+    const BallValue& b = v_[k + 1];
+    return {a.f + w * (b.f - a.f), a.du + w * (b.du - a.du), a.dr + w * (b.dr - a.dr), a.ds + w * (b.ds - a.ds)};
+  }
+
+ private:
+  double t0_ = 0.0, last_ = 0.0;
+  std::vector<BallValue> v_;
+};
+
+
+
+// Pairs with a surface gap below this (voxels) may be joined by a neck (a neck needs contact; the
+// margin covers the fit error of the starting spheres); other neighbours have no lens and no fillet.
+constexpr double kNeckGap = 1.0;
+
+// Shell voxel: offset from the fit's starting centre, normalised grey value f and the modelled
+// solid g of the neighbours' blurred balls there (fixed during the fit).
+struct ShellVoxel {
+  float dx, dy, dz, f, g;
+};
+
+// Voxels of the shell |q - c| - R in [-band, band] of a sphere, in raster order, each with the sum of
+// its neighbours' blurred balls g (the blurred union of disjoint solids is the sum of their blurred
+// indicators, so a neighbour that does not overlap the sphere is modelled exactly and none of its
+// voxels is lost). Where two solids overlap or are joined by a neck the sum is wrong (lens counted
+// twice, fillet missing): `zone_of` gets, per voxel, the nearest neighbour in the spheroidal
+// coordinate s = |q - c| + |q - c_k| - R - R_k (s <= 0 in the lens, small on a neck's fillet, which
+// lies between the two surfaces) and `zone_s` its s, for the neck-zone masking (MaskAnomalies);
+// -1 where no neighbour is within s < s_max. Each row's x extent is solved from the two shell radii.
+template <typename T>
+std::vector<ShellVoxel> CollectShell(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
+                                     const std::vector<const NeighbourBall*>& balls, const Vec3& c, double radius,
+                                     double band, double s_max, bool model, std::vector<std::int16_t>* zone_of,
+                                     std::vector<float>* zone_s) {
+  std::vector<ShellVoxel> out;
+  zone_of->clear();
+  zone_s->clear();
+  const double r_out = radius + band, r_in = std::max(0.0, radius - band);
+  const std::int64_t z_lo = std::max<std::int64_t>(0, static_cast<std::int64_t>(std::ceil(c.z() - r_out)));
+  const std::int64_t z_hi = std::min<std::int64_t>(v.nz() - 1, static_cast<std::int64_t>(std::floor(c.z() + r_out)));
+  const std::int64_t y_lo = std::max<std::int64_t>(0, static_cast<std::int64_t>(std::ceil(c.y() - r_out)));
+  const std::int64_t y_hi = std::min<std::int64_t>(v.ny() - 1, static_cast<std::int64_t>(std::floor(c.y() + r_out)));
+  const std::size_t expect = static_cast<std::size_t>(4.0 * kPi * radius * radius * 2.0 * band * 1.1) + 64;
+  out.reserve(expect);
+  zone_of->reserve(expect);
+  zone_s->reserve(expect);
+  struct Cut {
+    double lo, hi;
+    int k;
+  };
+  std::vector<Cut> cut;  // x intervals of this row within a neighbour's reach
+  for (std::int64_t z = z_lo; z <= z_hi; ++z)
+    for (std::int64_t y = y_lo; y <= y_hi; ++y) {
+      const double dy = y - c.y(), dz = z - c.z();
+      const double rho2 = dy * dy + dz * dz;
+      if (rho2 > r_out * r_out) continue;
+      const double w_out = std::sqrt(r_out * r_out - rho2);
+      const double w_in = rho2 < r_in * r_in ? std::sqrt(r_in * r_in - rho2) : -1.0;
+      cut.clear();
+      for (std::size_t k = 0; k < nb.size(); ++k) {
+        const Neighbour& n = nb[k];
+        // Reach: the neighbour's blurred ball, or, for a neighbour that touches or overlaps (a neck
+        // needs contact), its neck zone (s < s_max implies |q - c_k| < R_k + s_max + band).
+        const bool touching = (n.centre - c).norm() - n.radius - radius < kNeckGap;
+        const double reach = !model   ? n.radius + band
+                             : touching ? n.radius + std::max(balls[k]->reach(), s_max + band)
+                                        : n.radius + balls[k]->reach();
+        const double e2 = reach * reach - (y - n.centre.y()) * (y - n.centre.y()) - (z - n.centre.z()) * (z - n.centre.z());
+        if (e2 > 0) cut.push_back({n.centre.x() - std::sqrt(e2), n.centre.x() + std::sqrt(e2), static_cast<int>(k)});
+      }
+      const std::int64_t x_lo = std::max<std::int64_t>(0, static_cast<std::int64_t>(std::ceil(c.x() - w_out)));
+      const std::int64_t x_hi = std::min<std::int64_t>(v.nx() - 1, static_cast<std::int64_t>(std::floor(c.x() + w_out)));
+      for (std::int64_t x = x_lo; x <= x_hi; ++x) {
+        const double dx = x - c.x();
+        if (w_in > 0 && std::abs(dx) < w_in) {  // inside the inner radius: jump to the far side
+          x = static_cast<std::int64_t>(std::ceil(c.x() + w_in)) - 1;
+          continue;
+        }
+        double g = 0.0, best_s = s_max;
+        int zone = -1;
+        if (!model) {  // masking: voxels within R_k + band of a neighbour are left out
+          bool masked = false;
+          for (const Cut& iv : cut) masked = masked || (x > iv.lo && x < iv.hi);
+          if (masked) continue;
+        } else if (!cut.empty()) {
+          const double u = std::sqrt(dx * dx + rho2);
+          for (const Cut& iv : cut) {
+            if (x <= iv.lo || x >= iv.hi) continue;
+            const Neighbour& n = nb[iv.k];
+            const double uk = (Vec3(x, y, z) - n.centre).norm();
+            g += balls[iv.k]->At(uk - n.radius);
+            const double sk = u + uk - radius - n.radius;  // >= s_max for a neighbour that does not touch
+            if (sk < best_s) best_s = sk, zone = iv.k;
+          }
+        }
+        out.push_back({static_cast<float>(dx), static_cast<float>(dy), static_cast<float>(dz),
+                       static_cast<float>(smp.Voxel(x, y, z)), static_cast<float>(g)});
+        zone_of->push_back(static_cast<std::int16_t>(zone));
+        zone_s->push_back(static_cast<float>(best_s));
+      }
+    }
+  return out;
+}
+
+using Vec7 = Eigen::Matrix<double, 7, 1>;
+using Vec4 = Eigen::Matrix<double, 4, 1>;
+using Mat7 = Eigen::Matrix<double, 7, 7>;
+
+// Normal equations of the blurred-ball model A + B (ball + g) over voxels[0], voxels[stride], ...
+// (g: the neighbours' modelled solid); p = (offset of the centre from the shell's origin, R, A, B, sigma). scale > 0: Tukey loss at 4.685 scale, else least
+// squares. The gradient is sum psi(r) J; the curvature sum w(r) J J^T (IRLS: robust start, but only
+// linear convergence, ~0.2 per step, as the weights follow the residuals) or, with newton, the
+// loss's exact curvature sum psi'(r) J J^T (Gauss-Newton on the M-estimator: quadratic convergence
+// near the optimum, where it is positive definite). n counts the voxels inside the Tukey cut-off.
+// kHessian = false: the gradient and sums only (jtj stays zero), for a chord step.
+struct NormalEq {
+  Mat7 jtj = Mat7::Zero();
+  Vec7 jtr = Vec7::Zero();
+  double n = 0.0, sum_psi2 = 0.0, sum_dpsi = 0.0;
+};
+template <bool kHessian = true>
+NormalEq Accumulate(const std::vector<ShellVoxel>& vox, std::size_t stride, const Vec7& p, const BallTable& table,
+                    double scale, bool newton) {
+  // Lower triangle accumulated by hand (28 terms; Eigen's rank update is not inlined here).
+  double h[28] = {}, g[7] = {}, n = 0.0, sum_psi2 = 0.0, sum_dpsi = 0.0;
+  const double inv_c2 = scale > 0 ? 1.0 / (4.685 * 4.685 * scale * scale) : 0.0;
+  const double px = p(0), py = p(1), pz = p(2), pr = p(3), pa = p(4), pb = p(5);
+  const std::size_t count = vox.size();
+  for (std::size_t i = 0; i < count; i += stride) {
+    const ShellVoxel& q = vox[i];
+    const double dx = q.dx - px, dy = q.dy - py, dz = q.dz - pz;
+    const double u = std::sqrt(dx * dx + dy * dy + dz * dz);
+    const BallValue b = table.At(u - pr);
+    const double r = pa + pb * (b.f + q.g) - q.f;
+    const double t2 = r * r * inv_c2;
+    if (t2 >= 1.0) continue;
+    const double w = (1 - t2) * (1 - t2), dpsi = (1 - t2) * (1 - 5 * t2);
+    const double wh = newton ? dpsi : w, wr = w * r;
+    const double cu = -pb * b.du / std::max(u, 1e-9);
+    const double j[7] = {cu * dx, cu * dy, cu * dz, pb * b.dr, 1.0, b.f + q.g, pb * b.ds};
+    int k = 0;
+    for (int a = 0; a < 7; ++a) {
+      const double wa = wh * j[a];
+      g[a] += wr * j[a];
+      if constexpr (kHessian)
+        for (int c = 0; c <= a; ++c) h[k++] += wa * j[c];
+    }
+    n += 1.0;
+    sum_psi2 += wr * wr;
+    sum_dpsi += dpsi;
+  }
+  NormalEq ne;
+  int k = 0;
+  for (int a = 0; a < 7; ++a) {
+    ne.jtr(a) = g[a];
+    for (int c = 0; c <= a; ++c, ++k) ne.jtj(a, c) = ne.jtj(c, a) = h[k];
+  }
+  ne.n = n;
+  ne.sum_psi2 = sum_psi2;
+  ne.sum_dpsi = sum_dpsi;
+  return ne;
+}
+
+// Robust residual scale (1.4826 MAD about 0) over voxels[0], voxels[stride], ...
+double ResidualScale(const std::vector<ShellVoxel>& vox, std::size_t stride, const Vec7& p, const BallTable& table,
+                     std::vector<double>& buf) {
+  buf.clear();
+  for (std::size_t i = 0; i < vox.size(); i += stride) {
+    const ShellVoxel& q = vox[i];
+    const double u = Vec3(q.dx - p(0), q.dy - p(1), q.dz - p(2)).norm();
+    buf.push_back(std::abs(p(4) + p(5) * (table.At(u - p(3)).f + q.g) - q.f));
+  }
+  return std::max(1e-4, 1.4826 * Median(buf));
+}
+
+// Cube-map cell of a direction (n x n cells per face) and the unit direction of a cell's centre.
+int CubeCell(double x, double y, double z, int n) {
+  const double ax = std::abs(x), ay = std::abs(y), az = std::abs(z);
+  int face;
+  double u, w, m;
+  if (ax >= ay && ax >= az) face = x > 0 ? 0 : 1, m = ax, u = y, w = z;
+  else if (ay >= az) face = y > 0 ? 2 : 3, m = ay, u = x, w = z;
+  else face = z > 0 ? 4 : 5, m = az, u = x, w = y;
+  if (m <= 0) return 0;
+  const int iu = std::clamp(static_cast<int>((u / m + 1.0) * 0.5 * n), 0, n - 1);
+  const int iw = std::clamp(static_cast<int>((w / m + 1.0) * 0.5 * n), 0, n - 1);
+  return (face * n + iu) * n + iw;
+}
+Vec3 CubeCellCentre(int cell, int n) {
+  const int face = cell / (n * n), iu = (cell / n) % n, iw = cell % n;
+  const double u = (iu + 0.5) * 2.0 / n - 1.0, w = (iw + 0.5) * 2.0 / n - 1.0, sg = face % 2 == 0 ? 1.0 : -1.0;
+  Vec3 d = face < 2 ? Vec3(sg, u, w) : face < 4 ? Vec3(u, sg, w) : Vec3(u, w, sg);
+  return d.normalized();
+}
+
+// Flags the shell voxels where the sphere-plus-neighbours model cannot hold, found from the residuals
+// (data - model) of the current fit p.
+// 1. Neck zones: per neighbour k, the residuals binned by s (0.5 voxel bins; s <= 0 is the lens,
+//    counted twice by the sum of balls; a neck's fillet is solid the model lacks, at small s). The
+//    zone is s below the upper edge of the last bin whose mean differs from 0 by more than 4
+//    standard errors, plus sigma for the blurred tail under the detection limit. A neighbour
+//    without lens or neck leaves every bin at noise level and costs no voxel; the zone grows with
+//    the actual neck (no assumed neck size, no fixed distance).
+// 2. Patches: cube-map cells of about max(2, 2 sigma) voxels on the sphere (the blurred footprint
+//    of a marker hole); each cell's residual sum, less the smooth part fitted over all cells
+//    (monopole and dipole: the radius and centre errors of p), in units of its noise; a cell beyond
+//    4 robust sigmas of these (a marker hole, an unmodelled contact, an artefact: Tukey weights
+//    reject only its core, its blurred halo stays inside the cut-off and pulls the centre) is
+//    removed with its half-diagonal plus 2 sigma + 0.5 voxel (the halo). Nothing is removed when
+//    more than a tenth of the cells are outliers (the model itself is wrong there).
+std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::vector<std::int16_t>& zone_of,
+                                const std::vector<float>& zone_s, int num_nb, const Vec7& p, const BallTable& table,
+                                double sigma, double s_lo, double s_max, std::vector<double>& buf) {
+  const std::size_t n = vox.size();
+  std::vector<float> res(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const ShellVoxel& q = vox[i];
+    const double u = Vec3(q.dx - p(0), q.dy - p(1), q.dz - p(2)).norm();
+    res[i] = static_cast<float>(q.f - (p(4) + p(5) * (table.At(u - p(3)).f + q.g)));
+  }
+  const std::size_t stride = std::max<std::size_t>(1, n / 4000);
+  buf.clear();
+  for (std::size_t i = 0; i < n; i += stride) buf.push_back(std::abs(res[i]));
+  // Noise scale, floored at 1 % of the contrast: the blurred-ball model itself (a Gaussian for the
+  // partial-volume box) is no better than that, and below it noise-free or very clean data would
+  // have their model mismatch masked direction by direction (which biases, not helps, the fit).
+  const double s0 = std::max(0.01 * std::abs(p(5)), 1.4826 * Median(buf));
+  std::vector<char> drop(n, 0);
+  // 1. Neck zones.
+  constexpr double kBin = 0.5;
+  const int bins = static_cast<int>(std::ceil((s_max - s_lo) / kBin));
+  if (num_nb > 0 && bins > 0) {
+    std::vector<double> sum(static_cast<std::size_t>(num_nb) * bins, 0.0), cnt(sum.size(), 0.0);
+    for (std::size_t i = 0; i < n; ++i) {
+      if (zone_of[i] < 0) continue;
+      const int b = std::clamp(static_cast<int>((zone_s[i] - s_lo) / kBin), 0, bins - 1);
+      sum[zone_of[i] * bins + b] += res[i];
+      cnt[zone_of[i] * bins + b] += 1.0;
+    }
+    std::vector<double> edge(num_nb, -1e30);
+    for (int k = 0; k < num_nb; ++k)
+      for (int b = bins - 1; b >= 0; --b) {
+        const double c = cnt[k * bins + b];
+        if (c >= 8 && std::abs(sum[k * bins + b]) > 4.0 * s0 * std::sqrt(c)) {
+          edge[k] = s_lo + (b + 1) * kBin + sigma;
+          break;
+        }
+      }
+    for (std::size_t i = 0; i < n; ++i)
+      if (zone_of[i] >= 0 && zone_s[i] < edge[zone_of[i]]) drop[i] = 1;
+  }
+  // 2. Patches.
+  const double rad = std::max(1.0, p(3));
+  const int m = std::max(2, static_cast<int>(std::ceil(kPi * rad / (2.0 * std::max(2.0, 2.0 * sigma)))));
+  const int cells = 6 * m * m;
+  std::vector<double> dsum(cells, 0.0), dcnt(cells, 0.0);
+  std::vector<int> cell_of(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const ShellVoxel& q = vox[i];
+    cell_of[i] = CubeCell(q.dx - p(0), q.dy - p(1), q.dz - p(2), m);
+    if (drop[i]) continue;
+    dsum[cell_of[i]] += res[i];
+    dcnt[cell_of[i]] += 1.0;
+  }
+  buf.clear();
+  for (int c = 0; c < cells; ++c)
+    if (dcnt[c] > 0) buf.push_back(dcnt[c]);
+  const double n_min = std::max(4.0, 0.25 * Median(buf));
+  std::vector<Vec3> centre_dir(cells);
+  std::vector<int> use;
+  for (int c = 0; c < cells; ++c)
+    if (dcnt[c] >= n_min) use.push_back(c), centre_dir[c] = CubeCellCentre(c, m);
+  std::vector<double> z(cells, 0.0);
+  std::vector<char> outlier(cells, 0);
+  int num_out = 0;
+  for (int round = 0; round < 2 && use.size() >= 16; ++round) {
+    // Smooth part: D_c = n_c (alpha + beta . d_c), weighted least squares over the inlier cells.
+    Eigen::Matrix4d ata = Eigen::Matrix4d::Zero();
+    Eigen::Vector4d atb = Eigen::Vector4d::Zero();
+    for (int c : use) {
+      if (outlier[c]) continue;
+      const Eigen::Vector4d x(1.0, centre_dir[c].x(), centre_dir[c].y(), centre_dir[c].z());
+      ata += dcnt[c] * x * x.transpose();
+      atb += dsum[c] * x;
+    }
+    const Eigen::Vector4d th = ata.ldlt().solve(atb);
+    if (!th.allFinite()) break;
+    buf.clear();
+    for (int c : use) {
+      const Eigen::Vector4d x(1.0, centre_dir[c].x(), centre_dir[c].y(), centre_dir[c].z());
+      z[c] = (dsum[c] - dcnt[c] * x.dot(th)) / (s0 * std::sqrt(dcnt[c]));
+      buf.push_back(std::abs(z[c]));
+    }
+    const double sz = std::max(1.0, 1.4826 * Median(buf));
+    num_out = 0;
+    for (int c : use) {
+      outlier[c] = std::abs(z[c]) > 4.0 * sz;
+      num_out += outlier[c];
+    }
+  }
+  if (num_out > 0 && 10 * num_out <= static_cast<int>(use.size())) {
+    std::vector<Vec3> out_dir;
+    for (int c : use)
+      if (outlier[c]) out_dir.push_back(centre_dir[c]);
+    const double reach = (std::sqrt(2.0) / m * rad + 2.0 * sigma + 0.5) / rad;  // chord on the unit sphere
+    const double reach2 = reach * reach;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (drop[i]) continue;
+      const ShellVoxel& q = vox[i];
+      const Vec3 d = Vec3(q.dx - p(0), q.dy - p(1), q.dz - p(2)).normalized();
+      for (const Vec3& o : out_dir)
+        if ((d - o).squaredNorm() < reach2) {
+          drop[i] = 1;
+          break;
+        }
+    }
+  }
+  return drop;
+}
+
+}  // namespace
+
+NeighbourBall::NeighbourBall(double r, double s) : reach_(4.0 * s + 0.5), t0_(-reach_) {
+  const int n = static_cast<int>(std::ceil(2.0 * reach_ / kStep)) + 2;
+  f_.resize(static_cast<std::size_t>(n));
+  for (int k = 0; k < n; ++k) f_[k] = static_cast<float>(BlurredBall(std::max(0.0, r + t0_ + k * kStep), r, s).f);
+}
+
+// Final sub-voxel fit of the blurred-ball model A + B (ball(|q - c|; R, sigma) + g) to the voxels of
+// the sphere's shell (|q - c| - R within 3 sigma + 1), Gauss-Newton with Tukey weights; g is the
+// neighbours' blurred balls (their spheres from the profile fit, fixed), so the voxels next to a
+// neighbour are modelled rather than masked: in a random packing with 6-10 contacts a mask of
+// R_k + 3 sigma + 1 about every neighbour left too little of the shell. Lenses, neck fillets and
+// marker holes, which the model lacks, are found from the residuals after a first fit on a subset
+// and removed (MaskAnomalies), then the fit is finished on the rest.
+// Uses every voxel of the edge, not one sample per profile: the noise-limited error shrinks to
+// about the Cramer-Rao bound of the shell, and the model has no curvature bias.
+// Cost: the profile (R, sigma) go into a tabulated radial profile per iteration (BallTable, no
+// exp/erf per voxel); the IRLS iterations from the profile fit's start run on a regular subset of
+// ~kSubset voxels (7 parameters; the start is within a few 0.1 voxel); then, on the whole shell, one
+// Newton step of the Tukey M-estimator at a fixed scale and chord steps until the centre/radius
+// update (or the next one predicted) is below 1e-4 voxel: typically 1.5 passes over the shell.
+template <typename T>
+bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
+              const std::vector<NeighbourBall>& balls, double sigma, bool model, Vec3* centre, double* radius,
+              double* centre_sigma, double* radius_sigma) {
+  constexpr std::size_t kSubset = 2500;
+  constexpr int kSubsetIterations = 12, kFullIterations = 4, kMaskedIterations = 3;
+  Vec7 p;
+  p << 0.0, 0.0, 0.0, *radius, 0.0, 1.0, std::max(0.3, sigma);
+  const double band = 3.0 * p(6) + 1.0;
+  // Neck zones are sought up to s_max: the fillet of a neck a/R = 0.6 between spheres of radius R
+  // lies within s < 0.4 R (0.25 R at a/R = 0.5), its blurred halo within 3 sigma + 1 more.
+  double r_min = *radius;
+  for (const Neighbour& n : nb) r_min = std::min(r_min, n.radius);
+  const double s_lo = -2.0 * band - 2.0, s_max = 0.4 * r_min + band;
+  std::vector<const NeighbourBall*> nb_balls(nb.size());
+  for (std::size_t k = 0; k < nb.size(); ++k) nb_balls[k] = &balls[nb[k].index];
+  std::vector<std::int16_t> zone_of;
+  std::vector<float> zone_s;
+  std::vector<ShellVoxel> vox =
+      CollectShell(v, smp, nb, nb_balls, *centre, *radius, band, s_max, model, &zone_of, &zone_s);
+  if (vox.size() < 200) return false;
+  std::size_t sub = std::max<std::size_t>(1, vox.size() / kSubset);
+  // Table range: the shell's t range plus the moves the acceptance test below allows.
+  const double t_lo = -band - 2.5, t_hi = band + 2.5;
+  BallTable table;
+  std::vector<double> buf;
+  // Step from the normal equations; < 0 when they are singular or not positive definite.
+  auto step = [&](const NormalEq& ne) {
+    const Eigen::LDLT<Mat7> ldlt(ne.jtj);
+    if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().array() > 0).all()) return -1.0;
+    const Vec7 d = ldlt.solve(-ne.jtr);
+    if (!d.allFinite()) return -1.0;
+    p += d;
+    p(6) = std::clamp(p(6), 0.2, 5.0);
+    return d.head<4>().norm();
+  };
+  // IRLS on the subset (least squares for two steps, then Tukey).
+  for (int it = 0; it < kSubsetIterations; ++it) {
+    table.Build(p(3), p(6), t_lo, t_hi);
+    const double scale = it < 2 ? 0.0 : ResidualScale(vox, sub, p, table, buf);
+    const double moved = step(Accumulate(vox, sub, p, table, scale, false));
+    if (moved < 0 || std::abs(p(3) - *radius) > 2.0 || p.head<3>().norm() > 2.0) return false;
+    if (moved < 1e-3 && it >= 3) break;
+  }
+  table.Build(p(3), p(6), t_lo, t_hi);
+  // Anomalies from the residuals of the subset fit, then refit; repeated once from the whole shell
+  // with the refined parameters where the refit moved the centre or radius by more than 0.1 voxel
+  // (a start off by a few 0.1 voxel shows as spurious zones and patches).
+  const std::vector<ShellVoxel> all = model ? std::move(vox) : std::vector<ShellVoxel>();
+  if (model) vox = all;
+  for (int round = 0; round < (model ? 2 : 0); ++round) {
+    table.Build(p(3), p(6), t_lo, t_hi);
+    const std::vector<char> drop =
+        MaskAnomalies(all, zone_of, zone_s, static_cast<int>(nb.size()), p, table, p(6), s_lo, s_max, buf);
+    vox.clear();
+    for (std::size_t i = 0; i < all.size(); ++i)
+      if (!drop[i]) vox.push_back(all[i]);
+    if (vox.size() < 200) return false;
+    if (vox.size() == all.size()) break;
+    sub = std::max<std::size_t>(1, vox.size() / kSubset);
+    const Vec4 start = p.head<4>();
+    const double scale = ResidualScale(vox, sub, p, table, buf);
+    for (int it = 0; it < kMaskedIterations; ++it) {
+      if (it > 0) table.Build(p(3), p(6), t_lo, t_hi);
+      const double moved = step(Accumulate(vox, sub, p, table, scale, false));
+      if (moved < 0 || std::abs(p(3) - *radius) > 2.0 || p.head<3>().norm() > 2.0) return false;
+      if (moved < 1e-2) break;
+    }
+    if ((p.head<4>() - start).norm() < 0.1) break;
+  }
+  // Newton steps on the whole shell with the scale fixed (one objective, quadratic convergence: two
+  // passes from the subset's optimum); an IRLS step where the Tukey curvature is not positive definite.
+  table.Build(p(3), p(6), t_lo, t_hi);
+  const double scale = ResidualScale(vox, sub, p, table, buf);
+  NormalEq ne;
+  double prev = 0.0;
+  for (int it = 0; it < kFullIterations; ++it) {
+    if (it > 0) table.Build(p(3), p(6), t_lo, t_hi);
+    double moved = -1.0;
+    if (it == 1) {
+      // Chord step: the new gradient with the last curvature, which has barely changed after a
+      // step of a few 0.01 voxel (about half the cost of a Newton pass, error ~ product of steps).
+      const NormalEq g = Accumulate<false>(vox, 1, p, table, scale, true);
+      ne.jtr = g.jtr;
+      ne.n = g.n, ne.sum_psi2 = g.sum_psi2, ne.sum_dpsi = g.sum_dpsi;
+      moved = step(ne);
+    } else {
+      ne = Accumulate(vox, 1, p, table, scale, true);
+      moved = step(ne);
+      if (moved < 0) {
+        ne = Accumulate(vox, 1, p, table, scale, false);
+        moved = step(ne);
+      }
+    }
+    if (moved < 0) return false;
+    // Done when this step, or the next one predicted from (super-)linear convergence
+    // (e_k+1 <= e_k^2 / e_k-1), is below 1e-4 voxel.
+    if (moved < 1e-4 || (it > 0 && moved * moved < 1e-4 * prev)) break;
+    prev = moved;
+  }
+  // Accepted moves: 1 voxel from a profile fit, 2 with modelled neighbours (starts from too few profiles).
+  const double accept = model ? 2.0 : 1.0;
+  if (!p.allFinite() || p.head<3>().norm() > accept || std::abs(p(3) - *radius) > accept || p(5) < 0.5 || ne.n <= 7)
+    return false;  // the profile fit stands where the voxel model does not converge nearby  // the profile fit stands where the voxel model does not converge nearby
+  // M-estimator covariance (Huber 1981): s^2 H^-1 with s^2 = n sum psi^2 / ((n - 7) sum psi').
+  const double s2 = ne.n * ne.sum_psi2 / ((ne.n - 7.0) * std::max(1e-12, ne.sum_dpsi));
+  const Mat7 cov = s2 * ne.jtj.inverse();
+  *centre += p.head<3>();
+  *radius = p(3);
+  *centre_sigma = std::sqrt(std::max(0.0, (cov(0, 0) + cov(1, 1) + cov(2, 2)) / 3.0));
+  *radius_sigma = std::sqrt(std::max(0.0, cov(3, 3)));
+  return true;
+}
+
+template bool VoxelFit(const Volume<std::uint8_t>& v, const Sampler<std::uint8_t>& smp, const std::vector<Neighbour>& nb,
+              const std::vector<NeighbourBall>& balls, double sigma, bool model, Vec3* centre, double* radius,
+              double* centre_sigma, double* radius_sigma);
+template bool VoxelFit(const Volume<std::uint16_t>& v, const Sampler<std::uint16_t>& smp, const std::vector<Neighbour>& nb,
+              const std::vector<NeighbourBall>& balls, double sigma, bool model, Vec3* centre, double* radius,
+              double* centre_sigma, double* radius_sigma);
+template bool VoxelFit(const Volume<float>& v, const Sampler<float>& smp, const std::vector<Neighbour>& nb,
+              const std::vector<NeighbourBall>& balls, double sigma, bool model, Vec3* centre, double* radius,
+              double* centre_sigma, double* radius_sigma);
+
+}  // namespace tomosinter::refine_detail

@@ -1,0 +1,71 @@
+// The final stage of sphere refinement (RefineSpheres, refine.h): a Gauss-Newton fit of the exact
+// blurred-ball model to each sphere's shell voxels, the touching neighbours masked or modelled
+// (RefineOptions::model_neighbours). Internal to segmentation: only refine.cc includes it.
+#pragma once
+
+#include <algorithm>
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "core/types.h"
+#include "core/volume.h"
+#include "segmentation/sampler.h"
+
+namespace tomosinter::refine_detail {
+
+inline double Median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+
+struct Neighbour {
+  Vec3 centre;
+  double radius;
+  std::size_t index;  // into the sphere list
+};
+
+// Blurred ball of one neighbour, tabulated once per particle over t = u - R (step 1/16 voxel, value
+// only: the neighbours are fixed during a sphere's fit); 1 below the table, 0 beyond it.
+class NeighbourBall {
+ public:
+  static constexpr double kStep = 1.0 / 16.0;
+  NeighbourBall() = default;
+  NeighbourBall(double r, double s);  // tabulated over |t| <= 4 s + 0.5
+  double reach() const { return reach_; }  // |t| beyond which the value is 1 (inside) or 0
+  double At(double t) const {
+    const double x = (t - t0_) * (1.0 / kStep);
+    if (x <= 0) return 1.0;
+    const int k = static_cast<int>(x);
+    if (k >= static_cast<int>(f_.size()) - 1) return 0.0;
+    const double w = x - k;
+    return f_[k] + w * (f_[k + 1] - f_[k]);
+  }
+
+ private:
+  double reach_ = 0.0, t0_ = 0.0;
+  std::vector<float> f_;
+};
+
+// Final sub-voxel fit of the blurred-ball model A + B (ball(|q - c|; R, sigma) + g) to the voxels of
+// the sphere's shell (|q - c| - R within 3 sigma + 1), Gauss-Newton with Tukey weights; g is the
+// neighbours' blurred balls (their spheres from the profile fit, fixed), so the voxels next to a
+// neighbour are modelled rather than masked: in a random packing with 6-10 contacts a mask of
+// R_k + 3 sigma + 1 about every neighbour left too little of the shell. Lenses, neck fillets and
+// marker holes, which the model lacks, are found from the residuals after a first fit on a subset
+// and removed (MaskAnomalies), then the fit is finished on the rest.
+// Uses every voxel of the edge, not one sample per profile: the noise-limited error shrinks to
+// about the Cramer-Rao bound of the shell, and the model has no curvature bias.
+// Cost: the profile (R, sigma) go into a tabulated radial profile per iteration (BallTable, no
+// exp/erf per voxel); the IRLS iterations from the profile fit's start run on a regular subset of
+// ~kSubset voxels (7 parameters; the start is within a few 0.1 voxel); then, on the whole shell, one
+// Newton step of the Tukey M-estimator at a fixed scale and chord steps until the centre/radius
+// update (or the next one predicted) is below 1e-4 voxel: typically 1.5 passes over the shell.
+template <typename T>
+bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
+              const std::vector<NeighbourBall>& balls, double sigma, bool model, Vec3* centre, double* radius,
+              double* centre_sigma, double* radius_sigma);
+
+}  // namespace tomosinter::refine_detail
