@@ -12,7 +12,12 @@ namespace tomosinter::dem {
 
 namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr double kGapOvershootFrac = 1e-3;
+// A closing pair may pass its touch within a step by this fraction of the smaller radius: the step's
+// tolerance (a contact may approach by tol d per step, Network::MaxRelativeRate), at least 1e-3. It
+// forms with the overlap reached and the Coble neck a^2 = 2 R h of it (Network::UpdateContacts), the
+// state a touch during the step grows into; a smaller overshoot cuts the step at every formation
+// and makes the step climb back by doublings (the copper scene: 2/3 of the steps).
+double GapOvershootFrac(double tolerance) { return std::max(1e-3, tolerance); }
 
 Eigen::VectorXd PackVelocities(const DemState& s) {
   Eigen::VectorXd u(6 * s.size());
@@ -106,11 +111,14 @@ class ImplicitIntegrator : public Integrator {
         } else {
           SolveFree(reg_m, reg_i, fixed, rhs, &u, &st);
         }
-        const double rate = c_.network->MaxRelativeRate(*s, u, o.implicit_tolerance);
+        StepLimitInfo why;
+        const double rate = c_.network->MaxRelativeRate(*s, u, o.implicit_tolerance, false, &why);
         double d_acc = rate > 0.0 ? o.implicit_tolerance / rate : kInf;
-        d_acc = std::min(d_acc, c_.network->GapClosingLimit(*s, u, kGapOvershootFrac));
-        if (s->next_step > 0.0) d_acc = std::min(d_acc, 2.0 * s->next_step);
+        const double d_gap = c_.network->GapClosingLimit(*s, u, GapOvershootFrac(o.implicit_tolerance));
+        if (d_gap < d_acc) { d_acc = d_gap; why = {StepLimit::kGapClosing, -1}; }
+        if (s->next_step > 0.0 && 2.0 * s->next_step < d_acc) { d_acc = 2.0 * s->next_step; why = {StepLimit::kGrowth, -1}; }
         d_theta = std::min(d_acc, theta_target - s->reduced_time);
+        st.limit = d_theta < d_acc ? StepLimitInfo{StepLimit::kTarget, -1} : why;
         s->next_step = std::isfinite(d_acc) ? d_acc : 0.0;
         // Elastic contacts are linearised with the step: re-solve when it changed noticeably.
         if (!elastic || std::abs(d_theta - d_lin) <= 0.2 * d_theta) break;
@@ -173,11 +181,14 @@ class ImplicitIntegrator : public Integrator {
   }
 
   // Largest step the solution u allows: force change and normal turn (Network::MaxRelativeRate; the
-  // normal viscous force exempt when `integrated`) and gap closing.
-  double StepLimit(const DemState& s, const Eigen::VectorXd& u, bool integrated) const {
+  // normal viscous force exempt when `integrated`) and gap closing; *why what sets it.
+  double LargestStep(const DemState& s, const Eigen::VectorXd& u, bool integrated, StepLimitInfo* why) const {
     const double tol = c_.options->implicit_tolerance;
-    const double rate = c_.network->MaxRelativeRate(s, u, tol, integrated);
-    return std::min(rate > 0.0 ? tol / rate : kInf, c_.network->GapClosingLimit(s, u, kGapOvershootFrac));
+    const double rate = c_.network->MaxRelativeRate(s, u, tol, integrated, why);
+    const double d_rate = rate > 0.0 ? tol / rate : kInf;
+    const double d_gap = c_.network->GapClosingLimit(s, u, GapOvershootFrac(tol));
+    if (d_gap < d_rate) *why = {StepLimit::kGapClosing, -1};
+    return std::min(d_rate, d_gap);
   }
 
   // Newton iteration for the step's velocities at step d with the travel-averaged coefficients: with
@@ -190,7 +201,16 @@ class ImplicitIntegrator : public Integrator {
                    const std::vector<char>& fixed, const Eigen::VectorXd& rhs, double d, Eigen::VectorXd* u,
                    StepStats* st) {
     Network& net = *c_.network;
-    Eigen::VectorXd k_mean_u, k_tan_u;
+    // The iteration converges linearly where the tangential coefficients' dependence on V_n matters
+    // (young necks sliding or rolling: 5-9 solves a step on the copper scene at a rate of ~0.1);
+    // Anderson mixing of the last kAndersonDepth iterates (type II, Walker & Ni 2011) on the map
+    // u -> next accelerates it. The mixed iterate is only the next linearisation point; the
+    // convergence test is on the unmixed map's change, as without mixing. A residual that grows
+    // restarts the history.
+    const double newton_tol = std::clamp(1e-3 * c_.options->implicit_tolerance, 1e-10, 1e-5);
+    Eigen::VectorXd k_mean_u, k_tan_u, g_prev, f_prev;
+    std::vector<Eigen::VectorXd> d_g, d_f;
+    double f_norm_prev = kInf;
     for (int it = 0; it < kNewtonMaxIterations; ++it) {
       net.TravelAverage(s, *u, d, false);
       net.Multiply(*u, &k_mean_u);
@@ -198,12 +218,36 @@ class ImplicitIntegrator : public Integrator {
       net.Multiply(*u, &k_tan_u);
       Eigen::VectorXd next = *u;
       SolveFree(reg_m, reg_i, fixed, rhs + k_tan_u - k_mean_u, &next, st);
-      const double change = std::sqrt(DeterministicDot(next - *u, next - *u));
+      Eigen::VectorXd f = next - *u;
+      const double f_norm = std::sqrt(DeterministicDot(f, f));
       const double size = std::sqrt(DeterministicDot(next, next));
-      *u = next;
-      if (change <= kNewtonTolerance * size) {
+      if (f_norm <= newton_tol * size) {
+        *u = next;
         net.TravelAverage(s, *u, d, false);
         return true;
+      }
+      if (f_norm > f_norm_prev) { d_g.clear(); d_f.clear(); }
+      else if (it > 0) {
+        d_g.push_back(next - g_prev);
+        d_f.push_back(f - f_prev);
+        if (static_cast<int>(d_g.size()) > kAndersonDepth) { d_g.erase(d_g.begin()); d_f.erase(d_f.begin()); }
+      }
+      g_prev = next;
+      f_prev = f;
+      f_norm_prev = f_norm;
+      *u = next;
+      const int m = static_cast<int>(d_f.size());
+      if (m > 0) {  // gamma = argmin |f - dF gamma| by the normal equations (m <= 3, regularised)
+        Eigen::MatrixXd gram(m, m);
+        Eigen::VectorXd proj(m);
+        for (int a = 0; a < m; ++a) {
+          proj[a] = DeterministicDot(d_f[a], f);
+          for (int b = 0; b <= a; ++b) gram(a, b) = gram(b, a) = DeterministicDot(d_f[a], d_f[b]);
+        }
+        gram.diagonal() *= 1.0 + 1e-10;
+        const Eigen::VectorXd gamma = gram.ldlt().solve(proj);
+        if (gamma.allFinite())
+          for (int a = 0; a < m; ++a) *u -= gamma[a] * d_g[a];
       }
     }
     return false;
@@ -222,21 +266,26 @@ class ImplicitIntegrator : public Integrator {
     std::vector<double> reg_m, reg_i;
     Eigen::VectorXd rhs;
     double proposal = s->next_step;
+    StepLimitInfo why = next_limit_;
     if (!(proposal > 0.0)) {
       Assemble(s, deltas, mass, inertia, u_old, 0.0, &reg_m, &reg_i, &rhs);
       *u = u_old;
       SolveFree(reg_m, reg_i, fixed, rhs, u, st);
-      proposal = std::min(StepLimit(*s, *u, false), remaining);
+      proposal = std::min(LargestStep(*s, *u, false, &why), remaining);
     }
     double d_prev = 0.0, limit_prev = 0.0;  // the last rejected trial and the limit it implied
+    Eigen::VectorXd u_prev_trial;            // and its solution
     for (int attempt = 0;; ++attempt) {
       const double d = std::min(proposal, remaining);
       Assemble(s, deltas, mass, inertia, u_old, d, &reg_m, &reg_i, &rhs);
       if (attempt == 0) *u = u_old;  // a redone step starts from the last iterate
       const bool converged = NewtonSolve(*s, reg_m, reg_i, fixed, rhs, d, u, st);
-      const double limit = converged ? StepLimit(*s, *u, true) : 0.0;
+      StepLimitInfo why_next;
+      const double limit = converged ? LargestStep(*s, *u, true, &why_next) : 0.0;
       if (converged && (d <= limit || attempt + 1 >= kMaxStepAttempts)) {
+        st->limit = d < proposal ? StepLimitInfo{StepLimit::kTarget, -1} : why;
         s->next_step = std::min(limit, 2.0 * proposal);
+        next_limit_ = 2.0 * proposal < limit ? StepLimitInfo{StepLimit::kGrowth, -1} : why_next;
         return d;
       }
       if (attempt + 1 >= kMaxStepAttempts)
@@ -253,24 +302,38 @@ class ImplicitIntegrator : public Integrator {
       // The limit grows with the trial step where young necks limit it (a longer step averages their
       // viscosity over more growth), so 0.95 limit can still be too long: with two rejected trials,
       // the fixed point limit(d) = d of ln limit = c + b ln d, kept within [0.1, 0.95] of the limit.
+      // Where the limit shrinks in proportion to the trial (b >= 0.9: no fixed point), shorter steps do
+      // not lower the error relative to the step: a young neck whose sliding moves its particle by a
+      // fixed distance however short the step (velocity ~ 1/d, a snap). Halving on would end at
+      // kMaxStepAttempts with the same relative error; the longer of the two trials is accepted
+      // instead, and counted (StepLimit::kUnresolved).
       proposal = 0.95 * limit;
+      why = why_next;
       if (d_prev > 0.0 && d_prev != d && limit_prev > 0.0) {
         const double b = std::log(limit / limit_prev) / std::log(d / d_prev);
         if (b < 0.9) {
           const double fixed_point = std::exp((std::log(limit) - b * std::log(d)) / (1.0 - b));
           proposal = std::clamp(0.95 * fixed_point, 0.1 * limit, 0.95 * limit);
+        } else if (d < d_prev && u_prev_trial.size() == u->size()) {
+          *u = u_prev_trial;
+          st->limit = {StepLimit::kUnresolved, why_next.contact};
+          s->next_step = d_prev;
+          next_limit_ = st->limit;
+          return d_prev;
         }
       }
       d_prev = d;
       limit_prev = limit;
+      u_prev_trial = *u;
     }
   }
 
   static constexpr int kNewtonMaxIterations = 30;
-  static constexpr double kNewtonTolerance = 1e-6;  // relative change of u (the iterate after it is ~1e-12)
+  static constexpr int kAndersonDepth = 3;
   static constexpr int kMaxStepAttempts = 12;
 
   IntegratorContext c_;
+  StepLimitInfo next_limit_;   // what set s->next_step
   ViscousFactorCache factor_;  // stale-factor CG preconditioner, kept across steps
 
  public:
@@ -322,7 +385,11 @@ class ExplicitIntegrator : public Integrator {
         v_qs.segment<6>(6 * p) = a.ldlt().solve(b.segment<6>(6 * p));
       }
     }
-    const double rate = std::max(c_.network->MaxRelativeRate(*s, v, o.explicit_tolerance), c_.network->MaxRelativeRate(*s, v_qs, o.explicit_tolerance));
+    StepLimitInfo why_v, why_qs;
+    const double rate_v = c_.network->MaxRelativeRate(*s, v, o.explicit_tolerance, false, &why_v);
+    const double rate_qs = c_.network->MaxRelativeRate(*s, v_qs, o.explicit_tolerance, false, &why_qs);
+    const double rate = std::max(rate_v, rate_qs);
+    st.limit = rate_v >= rate_qs ? why_v : why_qs;
     // Inertial lag: with uniform mass scaling s = dt g_max/(2 safety), the slowest normal relaxation
     // time of a particle is s m_p / C_n,p = dt L/(2 safety), L = g_max / min_p(C_n,p/m_p). Keeping it
     // below explicit_tolerance / rate bounds the lag error like the implicit step bounds its own.
@@ -333,11 +400,13 @@ class ExplicitIntegrator : public Integrator {
       if (damping_rate[p] > 0.0 && !(s->flags[p] & kParticleFixed)) slowest = std::min(slowest, damping_rate[p]);
     const double spread = std::isfinite(slowest) && g_max > 0.0 ? g_max / slowest : 1.0;
     double dt_auto = rate > 0.0 ? o.explicit_tolerance / rate * std::min(1.0, 2.0 * o.explicit_stability_safety / spread) : kInf;
-    dt_auto = std::min({dt_auto, c_.network->GapClosingLimit(*s, v, kGapOvershootFrac),
-                        c_.network->GapClosingLimit(*s, v_qs, kGapOvershootFrac)});
-    if (s->next_step > 0.0) dt_auto = std::min(dt_auto, 1.5 * s->next_step);
+    const double dt_gap = std::min(c_.network->GapClosingLimit(*s, v, GapOvershootFrac(o.explicit_tolerance)),
+                                   c_.network->GapClosingLimit(*s, v_qs, GapOvershootFrac(o.explicit_tolerance)));
+    if (dt_gap < dt_auto) { dt_auto = dt_gap; st.limit = {StepLimit::kGapClosing, -1}; }
+    if (s->next_step > 0.0 && 1.5 * s->next_step < dt_auto) { dt_auto = 1.5 * s->next_step; st.limit = {StepLimit::kGrowth, -1}; }
     double dt = o.explicit_dt_s > 0.0 ? o.explicit_dt_s : dt_auto;
-    dt = std::min(dt, t_target - s->time_s);
+    if (o.explicit_dt_s > 0.0) st.limit = {StepLimit::kNone, -1};  // the user's fixed step
+    if (t_target - s->time_s < dt) { dt = t_target - s->time_s; st.limit = {StepLimit::kTarget, -1}; }
 
     // Stability: dt * lambda_max(M_s^-1 K) <= dt * g_max / scaling (Gershgorin), stable below 2.
     // Elastic springs: dt sqrt(2 k / m_s) <= 2 safety as well.
@@ -357,6 +426,7 @@ class ExplicitIntegrator : public Integrator {
       }
       dt = std::min(g_max > 0.0 ? safety2 * scaling / g_max : kInf,
                     w2 > 0.0 ? safety2 * std::sqrt(scaling / w2) : kInf);
+      st.limit = {StepLimit::kStability, -1};
     }
     st.stability_number = g_max > 0.0 ? dt * g_max / scaling : 0.0;
 

@@ -6,9 +6,10 @@
 //   sparse LDL^T (up to 200 particles) or CG warm-started from u_old and preconditioned by a sparse
 //   LDL^T of (R + K) kept from an earlier step (ViscousFactorCache): K changes slowly between steps,
 //   and the factor holds the rigid and rolling near-null modes that only R fixes, which a 6x6
-//   block-Jacobi preconditioner cannot (1,000-1,700 iterations a step at 1,000-5,000 particles). The step is the largest that keeps the change of every contact force
-//   below 4 implicit_tolerance of its scale (a free pair: |da|/a <= tol) and every normal's turn below
-//   tol (Network::MaxRelativeRate).
+//   block-Jacobi preconditioner cannot (1,000-1,700 iterations a step at 1,000-5,000 particles). The
+//   step is the largest that keeps the change of every contact force below 4 implicit_tolerance of its
+//   scale (a free pair: |da|/a <= tol) and every normal's turn below 4 tol (Network::MaxRelativeRate);
+//   StepStats::limit says what set it (docs/dem.md "Integrators").
 // ExplicitIntegrator: velocity Verlet in leapfrog form (the viscous force uses the half-step velocity,
 //   seed 003 / MUSEN practice) with uniform mass scaling; the step is chosen for accuracy and the mass
 //   scaling so that dt * lambda_max(M_s^-1 K) <= 2 * safety (Gershgorin bound over 6x6 rows). A fixed
@@ -36,6 +37,7 @@ struct StepStats {
   std::int64_t formed = 0, broken = 0;
   int solves = 0;       // implicit: linear solves (Newton iterations of the travel-averaged step)
   int rejections = 0;   // implicit: trial steps redone because their solution failed the step control
+  StepLimitInfo limit;  // what set this step's length
 };
 
 class Integrator {

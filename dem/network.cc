@@ -463,69 +463,111 @@ void Network::TravelAverage(const DemState& s, const Eigen::VectorXd& u, double 
   }
 }
 
+const char* StepLimitName(StepLimit limit) {
+  switch (limit) {
+    case StepLimit::kNone: return "none";
+    case StepLimit::kForce: return "force";
+    case StepLimit::kNeckEquilibrium: return "neck_equilibrium";
+    case StepLimit::kNormalTurn: return "normal_turn";
+    case StepLimit::kApproach: return "approach";
+    case StepLimit::kGapClosing: return "gap_closing";
+    case StepLimit::kGrowth: return "growth";
+    case StepLimit::kTarget: return "target";
+    case StepLimit::kStability: return "stability";
+    case StepLimit::kUnresolved: return "unresolved";
+    case StepLimit::kCount: break;
+  }
+  return "?";
+}
+
+double Network::ContactRate(const DemState& s, const Eigen::VectorXd& u, double tolerance, bool integrated_normal,
+                            std::int64_t k, StepLimit* kind) const {
+  const ContactTerm& t = terms_[k];
+  const DemContact& c = s.contacts[k];
+  Vec3 image_v;
+  const Vec3 v_rel = ContactRelativeVelocity(s, t, u, &image_v);
+  const double vn = v_rel.dot(t.n);
+  const double ut = (v_rel - vn * t.n).norm();
+  // Elastic contacts equilibrate within a step (their displacement does not scale with the step in
+  // the quasi-static model): they set no accuracy limit.
+  if (!(t.k_n == 0.0 && t.c_n > 0.0)) return 0.0;
+  const double R = EquivalentRadius(s, c);
+  const double a = c.neck_radius_m, A = a * a;
+  // Force accuracy: the step is explicit in the neck geometry, so the contact force is in error by
+  // the change of its viscous force over the step, dc_n V_n + dc_t u_t. Bound it by 4 tol times the
+  // contact's force scale F = max(|F0|, c_n |V_n|, c_t |u_t|). For a neck carrying its own sintering
+  // force (a free pair) this is |da|/a <= tol; a young neck inside a stiffer network (c_n |V_n| <<
+  // |F0|: its approach is set by the network) may grow quickly without limiting the step, since its
+  // force hardly changes (c_n ~ a^4 ~ h^2 is smooth at the birth of a neck where a ~ sqrt(h) is not).
+  // With c_n = k_n a^4, c_t = k_t a^2 and X = d(a^2) = 2 R V_n dt (Coble, PHYSICS.md), exactly:
+  //   k_n |2 A X + X^2| |V_n| <= 4 tol F  and  k_t |X| |u_t| <= 4 tol F,  A = a^2.
+  const double F = std::max({std::abs(t.f0), t.c_n * std::abs(vn), t.c_t * ut});
+  double x = kInf;
+  StepLimit force_kind = StepLimit::kForce;
+  if (integrated_normal && t.travel) {
+    // The normal viscous force is integrated exactly (TravelAverage). The tangential one uses the
+    // travel average of c_t = k_t s (s = a^2 from p = A to q = A + X), exact when the step's time
+    // is spread evenly over the travel (a contact driven by the network, dt ~ dh); when the neck's
+    // own viscosity sets its approach, dt ~ c_n dh ~ s^2 dh, and the time average of c_t is
+    // k_t <s^3>/<s^2>, above the travel average by k_t D, D = (p + q)(p - q)^2/(4 (p^2 + pq + q^2))
+    // <= (p - q)^2/(3 (p + q)) (second order: A x^2/6 for X = x A). The mean tangential force is
+    // then in error by at most k_t D |u_t|: bounded by 2 tol F, as the lagged control bounds the
+    // rectangle rule's mean error (half of its force change 4 tol F). Solved for |X| from the
+    // bound on D (a quadratic; the smaller root where the neck shrinks).
+    // Between the two extremes, with the network's resistance c_net in series with the neck's own
+    // c_n, the time spent per unit travel is ~ c_n + c_net and the time average of c_t exceeds the
+    // travel average by k_t D phi, phi = <c_n>/(<c_n> + c_net). The drive of an approaching neck is
+    // at least its own sintering force |F0| = (<c_n> + c_net) V_n, so phi <= <c_n> V_n / |F0| (t.c_n
+    // is the travel mean here): a young neck pulled in by its sintering force against a stiffer
+    // network (phi << 1) has a near-uniform approach, and its a^2 may change by many times itself in
+    // one step. Where the neck separates or carries no sintering force, phi = 1.
+    if (t.c_t0 > 0.0 && ut > 0.0) {
+      const double phi = vn > 0.0 && t.f0 < 0.0 ? std::clamp(t.c_n * vn / -t.f0, 1e-12, 1.0) : 1.0;
+      const double b = 2.0 * tolerance * F * A / (t.c_t0 * ut * phi);  // D <= b (m^2)
+      const double root = std::sqrt(9.0 * b * b + 24.0 * b * A);
+      x = vn >= 0.0 ? 0.5 * (3.0 * b + root) : 12.0 * b * A / (3.0 * b + root);
+    }
+    if (vn > 0.0 && t.a2_raw < t.a2_eq && std::isfinite(t.a2_eq)) {
+      const double x_eq = t.a2_eq * (1.0 + 2.0 * tolerance) - t.a2_raw;
+      if (x_eq < x) { x = x_eq; force_kind = StepLimit::kNeckEquilibrium; }
+    }
+  } else {
+    if (vn != 0.0) {
+      const double q = 4.0 * tolerance * F * A * A / (t.c_n * std::abs(vn));  // |2AX + X^2| <= q
+      x = q / (std::sqrt(A * A + q) + A);                                      // conservative for X < 0
+    }
+    if (t.c_t > 0.0 && ut > 0.0) x = std::min(x, 4.0 * tolerance * F * A / (t.c_t * ut));
+  }
+  const double dt_force = vn != 0.0 ? x / (2.0 * R * std::abs(vn)) : kInf;
+  // Geometry: the normal turns by |w_t| dt / d (w_t the tangential relative velocity of the
+  // centres), the arms and d change by |V_n| dt. The force's direction and arms are the step's
+  // start values, so a turn by an angle t changes the contact force by t F (its torque arms by at
+  // most t d): bounded like the force change above, t <= 4 tol, and |V_n| dt <= 4 tol d.
+  Vec3 w = u.segment<3>(6 * t.i);
+  if (t.j >= 0) w -= u.segment<3>(6 * t.j) + image_v;
+  const double w_t = (w - w.dot(t.n) * t.n).norm();
+  const double d = t.j >= 0 ? (s.radius_m[t.i] + s.radius_m[t.j] - c.overlap_m) : s.radius_m[t.i];
+  const double dt_geom = 4.0 * tolerance * d / std::max(w_t + std::abs(vn), 1e-300);
+  if (kind) *kind = dt_force <= dt_geom ? force_kind : (w_t >= std::abs(vn) ? StepLimit::kNormalTurn : StepLimit::kApproach);
+  return tolerance / std::min(dt_force, dt_geom);
+}
+
 double Network::MaxRelativeRate(const DemState& s, const Eigen::VectorXd& u, double tolerance,
-                                bool integrated_normal) const {
+                                bool integrated_normal, StepLimitInfo* why) const {
   const std::int64_t nc = static_cast<std::int64_t>(terms_.size());
   double rate = 0.0;
 #pragma omp parallel for schedule(static) reduction(max : rate) if (nc > kParallelMin)
-  for (std::int64_t k = 0; k < nc; ++k) {
-    const ContactTerm& t = terms_[k];
-    const DemContact& c = s.contacts[k];
-    Vec3 image_v;
-    const Vec3 v_rel = ContactRelativeVelocity(s, t, u, &image_v);
-    const double vn = v_rel.dot(t.n);
-    const double ut = (v_rel - vn * t.n).norm();
-    double r = 0.0;
-    // Elastic contacts equilibrate within a step (their displacement does not scale with the step in
-    // the quasi-static model): they set no accuracy limit.
-    if (t.k_n == 0.0 && t.c_n > 0.0) {
-      const double R = EquivalentRadius(s, c);
-      const double a = c.neck_radius_m, A = a * a;
-      // Force accuracy: the step is explicit in the neck geometry, so the contact force is in error by
-      // the change of its viscous force over the step, dc_n V_n + dc_t u_t. Bound it by 4 tol times the
-      // contact's force scale F = max(|F0|, c_n |V_n|, c_t |u_t|). For a neck carrying its own sintering
-      // force (a free pair) this is |da|/a <= tol; a young neck inside a stiffer network (c_n |V_n| <<
-      // |F0|: its approach is set by the network) may grow quickly without limiting the step, since its
-      // force hardly changes (c_n ~ a^4 ~ h^2 is smooth at the birth of a neck where a ~ sqrt(h) is not).
-      // With c_n = k_n a^4, c_t = k_t a^2 and X = d(a^2) = 2 R V_n dt (Coble, PHYSICS.md), exactly:
-      //   k_n |2 A X + X^2| |V_n| <= 4 tol F  and  k_t |X| |u_t| <= 4 tol F,  A = a^2.
-      const double F = std::max({std::abs(t.f0), t.c_n * std::abs(vn), t.c_t * ut});
-      double x = kInf;
-      if (integrated_normal && t.travel) {
-        // The normal viscous force is integrated exactly (TravelAverage). The tangential one uses the
-        // travel average of c_t = k_t s (s = a^2 from p = A to q = A + X), exact when the step's time
-        // is spread evenly over the travel (a contact driven by the network, dt ~ dh); when the neck's
-        // own viscosity sets its approach, dt ~ c_n dh ~ s^2 dh, and the time average of c_t is
-        // k_t <s^3>/<s^2>, above the travel average by k_t D, D = (p + q)(p - q)^2/(4 (p^2 + pq + q^2))
-        // <= (p - q)^2/(3 (p + q)) (second order: A x^2/6 for X = x A). The mean tangential force is
-        // then in error by at most k_t D |u_t|: bounded by 2 tol F, as the lagged control bounds the
-        // rectangle rule's mean error (half of its force change 4 tol F). Solved for |X| from the
-        // bound on D (a quadratic; the smaller root where the neck shrinks).
-        if (t.c_t0 > 0.0 && ut > 0.0) {
-          const double b = 2.0 * tolerance * F * A / (t.c_t0 * ut);  // D <= b (m^2)
-          const double root = std::sqrt(9.0 * b * b + 24.0 * b * A);
-          x = vn >= 0.0 ? 0.5 * (3.0 * b + root) : 12.0 * b * A / (3.0 * b + root);
-        }
-        if (vn > 0.0 && t.a2_raw < t.a2_eq && std::isfinite(t.a2_eq))
-          x = std::min(x, t.a2_eq * (1.0 + 2.0 * tolerance) - t.a2_raw);
-      } else {
-        if (vn != 0.0) {
-          const double q = 4.0 * tolerance * F * A * A / (t.c_n * std::abs(vn));  // |2AX + X^2| <= q
-          x = q / (std::sqrt(A * A + q) + A);                                      // conservative for X < 0
-        }
-        if (t.c_t > 0.0 && ut > 0.0) x = std::min(x, 4.0 * tolerance * F * A / (t.c_t * ut));
+  for (std::int64_t k = 0; k < nc; ++k) rate = std::max(rate, ContactRate(s, u, tolerance, integrated_normal, k, nullptr));
+  if (why) {  // the contact that sets the rate (first in index order: deterministic)
+    *why = StepLimitInfo{};
+    for (std::int64_t k = 0; k < nc && rate > 0.0; ++k) {
+      StepLimit kind = StepLimit::kNone;
+      if (ContactRate(s, u, tolerance, integrated_normal, k, &kind) == rate) {
+        why->kind = kind;
+        why->contact = k;
+        break;
       }
-      const double dt_force = vn != 0.0 ? x / (2.0 * R * std::abs(vn)) : kInf;
-      // Geometry: the normal turns by |w_t| dt / d (w_t the tangential relative velocity of the
-      // centres), the arms and d change by |V_n| dt.
-      Vec3 w = u.segment<3>(6 * t.i);
-      if (t.j >= 0) w -= u.segment<3>(6 * t.j) + image_v;
-      const double w_t = (w - w.dot(t.n) * t.n).norm();
-      const double d = t.j >= 0 ? (s.radius_m[t.i] + s.radius_m[t.j] - c.overlap_m) : s.radius_m[t.i];
-      const double dt_geom = tolerance * d / std::max(w_t + std::abs(vn), 1e-300);
-      r = tolerance / std::min(dt_force, dt_geom);
     }
-    rate = std::max(rate, r);
   }
   return rate;
 }

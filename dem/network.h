@@ -46,6 +46,26 @@ struct ContactTerm {
   double a2_eq = 0.0;
 };
 
+// What set an implicit or explicit step (StepStats::limit; SimulationSummary counts them).
+enum class StepLimit {
+  kNone = 0,
+  kForce,             // a contact's viscous force changes by 4 tol of its scale (lagged) / tangential travel error
+  kNeckEquilibrium,   // a neck would pass its dihedral equilibrium a_eq by more than 2 tol
+  kNormalTurn,        // a contact normal turns by tol
+  kApproach,          // a contact's centre distance changes by tol d
+  kGapClosing,        // a non-contact pair closes its gap (contact formation)
+  kGrowth,            // at most twice the previous step
+  kTarget,            // the next output time or the end
+  kStability,         // explicit: stability bound at the given mass scaling
+  kUnresolved,        // implicit: accepted above its limit, as shorter trials did not lower the error per step
+  kCount
+};
+const char* StepLimitName(StepLimit limit);
+struct StepLimitInfo {
+  StepLimit kind = StepLimit::kNone;
+  std::int64_t contact = -1;  // index into DemState::contacts (or -1)
+};
+
 // Mean of clamp(s, lo, hi)^p over s in [s0, s0 + x] for p = 1 or 2 (the value at s0 when x = 0):
 // the exact step average of a viscous coefficient ~ a^(2p) whose a^2 changes linearly by x.
 double ClampedPowerMean(double s0, double x, double lo, double hi, int p);
@@ -99,13 +119,14 @@ class Network {
   // a step tolerance/rate keeps the change of every contact's viscous force over the step below
   // 4 tolerance max(|F0|, c_n |V_n|, c_t |u_t|) (for a free pair |da|/a <= tolerance, da/dt = (R/a) V_n,
   // seed 001; young necks in a stiffer network do not limit the step) and the turn of every contact
-  // normal below tolerance; elastic contacts set no limit.
+  // normal below 4 tolerance; elastic contacts set no limit.
   // `integrated_normal` (the implicit integrator after TravelAverage): the normal viscous force of a
   // viscous contact is integrated exactly over the step, so its change sets no limit; instead a neck
   // below its dihedral equilibrium may pass a_eq^2 by at most 2 tolerance a_eq^2 in one step (the
   // sintering force is switched off at the step's start, PHYSICS.md "Equilibrium neck").
+  // `why`, when given, receives the kind of limit and the contact that sets the rate.
   double MaxRelativeRate(const DemState& s, const Eigen::VectorXd& u, double tolerance,
-                         bool integrated_normal = false) const;
+                         bool integrated_normal = false, StepLimitInfo* why = nullptr) const;
   // Replaces c_n, c_t of every viscous contact (ContactTerm::travel) by their averages over the step
   // dtheta along which a^2 changes linearly by X = 2 R V_n dtheta, V_n from u (a Coble neck's exact
   // d(a^2)/dt = 2 R V_n, PHYSICS.md): c_n = c_n0 <clamp(a^2)^2>/a^4, c_t = c_t0 <clamp(a^2)>/a^2.
@@ -124,6 +145,9 @@ class Network {
 
  private:
   void RebuildAdjacency();
+  // tolerance / (largest step) of contact k for velocities u, and what sets it (MaxRelativeRate).
+  double ContactRate(const DemState& s, const Eigen::VectorXd& u, double tolerance, bool integrated_normal,
+                     std::int64_t k, StepLimit* kind) const;
   ContactGeometry Geometry(const DemState& s, const DemContact& c) const;
   bool Sinters(const DemState& s, std::int64_t p) const;
 

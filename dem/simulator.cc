@@ -42,6 +42,17 @@ std::string SimulationSummary::BriefReport() const {
   return os.str();
 }
 
+std::string SimulationSummary::StepLimitReport() const {
+  std::vector<std::pair<std::int64_t, int>> order;
+  for (int k = 0; k < static_cast<int>(steps_by_limit.size()); ++k)
+    if (steps_by_limit[k] > 0) order.emplace_back(-steps_by_limit[k], k);
+  std::sort(order.begin(), order.end());
+  std::ostringstream os;
+  for (std::size_t k = 0; k < order.size(); ++k)
+    os << (k ? ", " : "") << StepLimitName(static_cast<StepLimit>(order[k].second)) << " " << -order[k].first;
+  return os.str();
+}
+
 struct Simulator::Impl {
   SimulationOptions options;
   std::vector<Material> materials;
@@ -156,6 +167,7 @@ struct Simulator::Impl {
       summary.step_rejections += st.rejections;
       summary.contacts_formed += st.formed;
       summary.contacts_broken += st.broken;
+      ++summary.steps_by_limit[static_cast<int>(st.limit.kind)];
       if (summary.steps > 10)  // after start-up from rest
         summary.max_inertia_ratio = std::max(summary.max_inertia_ratio, st.inertia_ratio);
       summary.max_stability_number = std::max(summary.max_stability_number, st.stability_number);
@@ -372,6 +384,7 @@ std::int64_t Simulator::AdvanceTo(double t) {
 }
 
 const DemState& Simulator::state() const { return impl_->state; }
+const SimulationSummary& Simulator::summary() const { return impl_->summary; }
 LinearSolverStats Simulator::solver_stats() const { return impl_->integrator->solver_stats(); }
 double Simulator::initial_relative_density() const { return impl_->initial_density; }
 double Simulator::RelativeDensity() const { return impl_->Density(impl_->state); }

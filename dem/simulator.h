@@ -11,6 +11,7 @@
 // overlap column is ignored (recomputed from positions).
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -23,6 +24,7 @@
 #include "core/material.h"
 #include "core/particles.h"
 #include "dem/linear_solver.h"
+#include "dem/network.h"
 #include "dem/options.h"
 #include "dem/state.h"
 
@@ -67,7 +69,12 @@ struct SimulationSummary {
   bool time_scaling_exact = false;
   std::string time_scaling_reason;
   double initial_solid_volume_m3 = 0.0, final_solid_volume_m3 = 0.0;
+  // Steps by what set their length (index: StepLimit), e.g. "normal_turn 80 %" says the run is
+  // held by rolling/sliding pairs, "gap_closing" by contact formation.
+  std::array<std::int64_t, static_cast<int>(StepLimit::kCount)> steps_by_limit{};
   std::string BriefReport() const;
+  // "normal_turn 812, gap_closing 40, ..." (most frequent first; empty when no step was taken).
+  std::string StepLimitReport() const;
 };
 
 struct SimulationResult {
@@ -101,6 +108,8 @@ class Simulator {
   const DemState& state() const;
   // Cumulative linear-solver figures of the run so far (dem/linear_solver.h; bench/dem reports them).
   LinearSolverStats solver_stats() const;
+  // The run's summary so far (steps, step limits, contacts formed; wall time set by Run only).
+  const SimulationSummary& summary() const;
   double initial_relative_density() const;
   // Relative density of the current state (options.density_method); NaN when undefined.
   double RelativeDensity() const;

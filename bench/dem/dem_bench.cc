@@ -347,6 +347,8 @@ void RunUntilDensity(Simulator* sim, const DensityFn& density, double until, dou
     std::printf("| %.4g | %.4f | %lld | %zu | %.1f | %.1f | %lld | %s\n", t, rho, static_cast<long long>(sim->state().step),
                 sim->state().contacts.size(), wall, CpuSeconds() - c0, static_cast<long long>(st.iterations),
                 SolverCells(st).c_str());
+    std::printf("#   steps by limit: %s; %lld contacts formed\n", sim->summary().StepLimitReport().c_str(),
+                static_cast<long long>(sim->summary().contacts_formed));
     std::fflush(stdout);
     if (rho >= until) {
       const double w = (until - rho_prev) / (rho - rho_prev);
@@ -516,6 +518,9 @@ int Copper(const Args& a) {
   std::printf("# %s; %.1f s CPU, %lld CG iterations, %lld linear solves, %lld rejected trial steps\n",
               res.summary.BriefReport().c_str(), CpuSeconds() - c0, static_cast<long long>(res.summary.cg_iterations),
               static_cast<long long>(res.summary.linear_solves), static_cast<long long>(res.summary.step_rejections));
+  std::printf("# steps by limit: %s; %lld contacts formed\n", res.summary.StepLimitReport().c_str(),
+              static_cast<long long>(res.summary.contacts_formed));
+  std::printf("# linear solver: |%s\n| %s\n", kSolverHeader, SolverCells(sim.solver_stats()).c_str());
   return 0;
 }
 

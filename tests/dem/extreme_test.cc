@@ -181,5 +181,45 @@ TEST(DemFeatures, CoarseningConservesSolidVolume) {
   EXPECT_GT(changed, 1e-9);  // radii did exchange volume
 }
 
+// A bent chain 0-1-2 whose ends start 0.5 % of r apart: sintering of the two necks closes the gap and a
+// third contact forms. The forming pair passes its touch by at most max(tol, 1e-3) r within the step
+// (docs/dem.md "Integrators"), and every step is counted under what set it.
+TEST(DemExtreme, FormingContactOvershootIsBoundedAndStepsAreCountedByLimit) {
+  const Material m = MaterialPreset("copper");
+  const double r = 10e-6, eps = 0.01, gap = 0.005;
+  const double half = std::asin((1.0 + gap) / (2.0 * (1.0 - eps)));  // half the angle at sphere 1
+  const double arm = 2.0 * r * (1.0 - eps);
+  Scene s;
+  s.materials = {m};
+  s.particles.Add(0, Vec3(arm * std::sin(half), arm * std::cos(half), 0.0), r);
+  s.particles.Add(1, Vec3::Zero(), r);
+  s.particles.Add(2, Vec3(-arm * std::sin(half), arm * std::cos(half), 0.0), r);
+  for (const double tol : {1e-2, 2e-3}) {
+    SimulationOptions o = Short("implicit", 1e4);
+    o.implicit_tolerance = tol;
+    Simulator sim(s, o);
+    ASSERT_EQ(sim.state().contacts.size(), 2u);
+    sim.AdvanceTo(o.end_time_s);
+    ASSERT_EQ(sim.state().contacts.size(), 3u) << "tol " << tol << ": the gap never closed";
+    const SimulationSummary& sum = sim.summary();
+    EXPECT_EQ(sum.contacts_formed, 1);
+    for (const DemContact& c : sim.state().contacts) {
+      if (std::min(c.i, c.j) == 0 && std::max(c.i, c.j) == 2) {
+        EXPECT_GT(c.h0_m, 0.0);
+        EXPECT_LE(c.h0_m, 1.01 * std::max(tol, 1e-3) * r) << "tol " << tol;
+        EXPECT_NEAR(c.a0_m, std::sqrt(2.0 * r * c.h0_m), 1e-9 * r);  // Coble a^2 = 2 R h, R = 2 r r/(r + r)
+      }
+    }
+    std::int64_t counted = 0;
+    for (std::int64_t n : sum.steps_by_limit) counted += n;
+    EXPECT_EQ(counted, sum.steps);
+    // The two necks' approach (|V_n| dt <= 4 tol d) sets most steps here.
+    EXPECT_GT(sum.steps_by_limit[static_cast<int>(StepLimit::kApproach)], 0) << sum.StepLimitReport();
+    EXPECT_NE(sum.StepLimitReport().find("approach"), std::string::npos);
+  }
+  for (int k = 0; k < static_cast<int>(StepLimit::kCount); ++k)
+    EXPECT_STRNE(StepLimitName(static_cast<StepLimit>(k)), "?");
+}
+
 }  // namespace
 }  // namespace tomosinter::dem
