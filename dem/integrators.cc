@@ -170,11 +170,12 @@ class ImplicitIntegrator : public Integrator {
   }
 
   // (R + K) u = rhs with the network's current coefficients, warm-started from *u.
+  // `loosest`: a CG tolerance the caller accepts above cg_tolerance (the Newton iterates' forcing term).
   void SolveFree(const std::vector<double>& reg_m, const std::vector<double>& reg_i, const std::vector<char>& fixed,
-                 const Eigen::VectorXd& rhs, Eigen::VectorXd* u, StepStats* st) {
+                 const Eigen::VectorXd& rhs, Eigen::VectorXd* u, StepStats* st, double loosest = 0.0) {
     const SimulationOptions& o = *c_.options;
     Eigen::MatrixXd x = *u;
-    st->cg_iterations += SolveViscousNetwork(*c_.network, reg_m, reg_i, fixed, rhs, o.cg_tolerance,
+    st->cg_iterations += SolveViscousNetwork(*c_.network, reg_m, reg_i, fixed, rhs, std::max(o.cg_tolerance, loosest),
                                              o.cg_max_iterations, &x, &st->cg_residual, &factor_);
     ++st->solves;
     *u = x.col(0);
@@ -201,24 +202,24 @@ class ImplicitIntegrator : public Integrator {
                    const std::vector<char>& fixed, const Eigen::VectorXd& rhs, double d, Eigen::VectorXd* u,
                    StepStats* st) {
     Network& net = *c_.network;
-    // The iteration converges linearly where the tangential coefficients' dependence on V_n matters
-    // (young necks sliding or rolling: 5-9 solves a step on the copper scene at a rate of ~0.1);
-    // Anderson mixing of the last kAndersonDepth iterates (type II, Walker & Ni 2011) on the map
-    // u -> next accelerates it. The mixed iterate is only the next linearisation point; the
-    // convergence test is on the unmixed map's change, as without mixing. A residual that grows
-    // restarts the history.
+    // Converged at a relative change of 1e-3 tol (the step's own error is ~tol). Anderson mixing of
+    // the iterates was tried and lost: on the k = 20 opal it cut the simulated time reached in 60 s
+    // by 4x (more rejected trials), on the copper scene by 1.25x.
     const double newton_tol = std::clamp(1e-3 * c_.options->implicit_tolerance, 1e-10, 1e-5);
-    Eigen::VectorXd k_mean_u, k_tan_u, g_prev, f_prev;
-    std::vector<Eigen::VectorXd> d_g, d_f;
-    double f_norm_prev = kInf;
+    Eigen::VectorXd k_mean_u, k_tan_u;
+    double f_norm_prev = kInf, size_prev = 1.0;
     for (int it = 0; it < kNewtonMaxIterations; ++it) {
       net.TravelAverage(s, *u, d, false);
       net.Multiply(*u, &k_mean_u);
       net.TravelAverage(s, *u, d, true);
       net.Multiply(*u, &k_tan_u);
+      // Inexact Newton (Eisenstat-Walker): an iterate whose linearisation point is still off by a
+      // relative change c needs no residual below ~1e-3 c; the last iterates, at c ~ newton_tol, are
+      // solved to cg_tolerance's order. Capped at 1e-6 (the warm start's residual is ~c).
+      const double forcing = it == 0 ? 1e-6 : std::min(1e-6, 1e-3 * f_norm_prev / size_prev);
       Eigen::VectorXd next = *u;
-      SolveFree(reg_m, reg_i, fixed, rhs + k_tan_u - k_mean_u, &next, st);
-      Eigen::VectorXd f = next - *u;
+      SolveFree(reg_m, reg_i, fixed, rhs + k_tan_u - k_mean_u, &next, st, forcing);
+      const Eigen::VectorXd f = next - *u;
       const double f_norm = std::sqrt(DeterministicDot(f, f));
       const double size = std::sqrt(DeterministicDot(next, next));
       if (f_norm <= newton_tol * size) {
@@ -226,29 +227,9 @@ class ImplicitIntegrator : public Integrator {
         net.TravelAverage(s, *u, d, false);
         return true;
       }
-      if (f_norm > f_norm_prev) { d_g.clear(); d_f.clear(); }
-      else if (it > 0) {
-        d_g.push_back(next - g_prev);
-        d_f.push_back(f - f_prev);
-        if (static_cast<int>(d_g.size()) > kAndersonDepth) { d_g.erase(d_g.begin()); d_f.erase(d_f.begin()); }
-      }
-      g_prev = next;
-      f_prev = f;
       f_norm_prev = f_norm;
+      size_prev = size;
       *u = next;
-      const int m = static_cast<int>(d_f.size());
-      if (m > 0) {  // gamma = argmin |f - dF gamma| by the normal equations (m <= 3, regularised)
-        Eigen::MatrixXd gram(m, m);
-        Eigen::VectorXd proj(m);
-        for (int a = 0; a < m; ++a) {
-          proj[a] = DeterministicDot(d_f[a], f);
-          for (int b = 0; b <= a; ++b) gram(a, b) = gram(b, a) = DeterministicDot(d_f[a], d_f[b]);
-        }
-        gram.diagonal() *= 1.0 + 1e-10;
-        const Eigen::VectorXd gamma = gram.ldlt().solve(proj);
-        if (gamma.allFinite())
-          for (int a = 0; a < m; ++a) *u -= gamma[a] * d_g[a];
-      }
     }
     return false;
   }
@@ -317,6 +298,7 @@ class ImplicitIntegrator : public Integrator {
         } else if (d < d_prev && u_prev_trial.size() == u->size()) {
           *u = u_prev_trial;
           st->limit = {StepLimit::kUnresolved, why_next.contact};
+          st->over_limit = d_prev / limit_prev;
           s->next_step = d_prev;
           next_limit_ = st->limit;
           return d_prev;
@@ -329,7 +311,6 @@ class ImplicitIntegrator : public Integrator {
   }
 
   static constexpr int kNewtonMaxIterations = 30;
-  static constexpr int kAndersonDepth = 3;
   static constexpr int kMaxStepAttempts = 12;
 
   IntegratorContext c_;

@@ -38,6 +38,7 @@ struct StepStats {
   int solves = 0;       // implicit: linear solves (Newton iterations of the travel-averaged step)
   int rejections = 0;   // implicit: trial steps redone because their solution failed the step control
   StepLimitInfo limit;  // what set this step's length
+  double over_limit = 1.0;  // an unresolved step: its length / the limit its solution implied (> 1)
 };
 
 class Integrator {

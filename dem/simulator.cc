@@ -5,6 +5,7 @@
 #include <Eigen/Eigenvalues>
 
 #include <algorithm>
+#include <iomanip>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -48,8 +49,11 @@ std::string SimulationSummary::StepLimitReport() const {
     if (steps_by_limit[k] > 0) order.emplace_back(-steps_by_limit[k], k);
   std::sort(order.begin(), order.end());
   std::ostringstream os;
-  for (std::size_t k = 0; k < order.size(); ++k)
+  for (std::size_t k = 0; k < order.size(); ++k) {
     os << (k ? ", " : "") << StepLimitName(static_cast<StepLimit>(order[k].second)) << " " << -order[k].first;
+    if (static_cast<StepLimit>(order[k].second) == StepLimit::kUnresolved)
+      os << " (at most " << std::setprecision(3) << max_over_limit << "x its limit)";
+  }
   return os.str();
 }
 
@@ -168,6 +172,7 @@ struct Simulator::Impl {
       summary.contacts_formed += st.formed;
       summary.contacts_broken += st.broken;
       ++summary.steps_by_limit[static_cast<int>(st.limit.kind)];
+      summary.max_over_limit = std::max(summary.max_over_limit, st.over_limit);
       if (summary.steps > 10)  // after start-up from rest
         summary.max_inertia_ratio = std::max(summary.max_inertia_ratio, st.inertia_ratio);
       summary.max_stability_number = std::max(summary.max_stability_number, st.stability_number);

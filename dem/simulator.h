@@ -72,6 +72,7 @@ struct SimulationSummary {
   // Steps by what set their length (index: StepLimit), e.g. "normal_turn 80 %" says the run is
   // held by rolling/sliding pairs, "gap_closing" by contact formation.
   std::array<std::int64_t, static_cast<int>(StepLimit::kCount)> steps_by_limit{};
+  double max_over_limit = 1.0;  // largest step / limit of an unresolved step (its error bound x this)
   std::string BriefReport() const;
   // "normal_turn 812, gap_closing 40, ..." (most frequent first; empty when no step was taken).
   std::string StepLimitReport() const;
