@@ -222,7 +222,11 @@ class ImplicitIntegrator : public Integrator {
       const Eigen::VectorXd f = next - *u;
       const double f_norm = std::sqrt(DeterministicDot(f, f));
       const double size = std::sqrt(DeterministicDot(next, next));
-      if (f_norm <= newton_tol * size) {
+      // Converged; or stalled within 100x of it (the change no longer halves an iteration): the floor
+      // of the stale-factor CG's accuracy, at which the old fixed 1e-6 test could fail at any step
+      // (the copper and k = 20 opal scenes threw "did not converge ... after 12 halvings").
+      const bool stalled = it > 0 && f_norm <= 1e2 * newton_tol * size && f_norm >= 0.5 * f_norm_prev;
+      if (f_norm <= newton_tol * size || stalled) {
         *u = next;
         net.TravelAverage(s, *u, d, false);
         return true;
