@@ -269,6 +269,10 @@ class ImplicitIntegrator : public Integrator {
       const double limit = converged ? LargestStep(*s, *u, true, &why_next) : 0.0;
       if (converged && (d <= limit || attempt + 1 >= kMaxStepAttempts)) {
         st->limit = d < proposal ? StepLimitInfo{StepLimit::kTarget, -1} : why;
+        if (d > limit) {  // out of trials: accepted above the limit
+          st->limit = {StepLimit::kUnresolved, why_next.contact};
+          st->over_limit = d / limit;
+        }
         s->next_step = std::min(limit, 2.0 * proposal);
         next_limit_ = 2.0 * proposal < limit ? StepLimitInfo{StepLimit::kGrowth, -1} : why_next;
         return d;

@@ -555,20 +555,30 @@ double Network::ContactRate(const DemState& s, const Eigen::VectorXd& u, double 
 double Network::MaxRelativeRate(const DemState& s, const Eigen::VectorXd& u, double tolerance,
                                 bool integrated_normal, StepLimitInfo* why) const {
   const std::int64_t nc = static_cast<std::int64_t>(terms_.size());
+  // One pass: each thread keeps its largest rate and the first contact with it; the merge keeps the
+  // largest, the lower index on ties (deterministic for any thread count).
   double rate = 0.0;
-#pragma omp parallel for schedule(static) reduction(max : rate) if (nc > kParallelMin)
-  for (std::int64_t k = 0; k < nc; ++k) rate = std::max(rate, ContactRate(s, u, tolerance, integrated_normal, k, nullptr));
-  if (why) {  // the contact that sets the rate (first in index order: deterministic)
-    *why = StepLimitInfo{};
-    for (std::int64_t k = 0; k < nc && rate > 0.0; ++k) {
+  std::int64_t arg = -1;
+  StepLimit arg_kind = StepLimit::kNone;
+#pragma omp parallel if (nc > kParallelMin)
+  {
+    double best = 0.0;
+    std::int64_t best_k = -1;
+    StepLimit best_kind = StepLimit::kNone;
+#pragma omp for schedule(static) nowait
+    for (std::int64_t k = 0; k < nc; ++k) {
       StepLimit kind = StepLimit::kNone;
-      if (ContactRate(s, u, tolerance, integrated_normal, k, &kind) == rate) {
-        why->kind = kind;
-        why->contact = k;
-        break;
-      }
+      const double r = ContactRate(s, u, tolerance, integrated_normal, k, why ? &kind : nullptr);
+      if (r > best) { best = r; best_k = k; best_kind = kind; }
+    }
+#pragma omp critical(tomosinter_dem_max_rate)
+    if (best > rate || (best == rate && best_k >= 0 && (arg < 0 || best_k < arg))) {
+      rate = best;
+      arg = best > 0.0 ? best_k : -1;
+      arg_kind = best_kind;
     }
   }
+  if (why) *why = rate > 0.0 ? StepLimitInfo{arg_kind, arg} : StepLimitInfo{};
   return rate;
 }
 

@@ -51,13 +51,14 @@ enum class StepLimit {
   kNone = 0,
   kForce,             // a contact's viscous force changes by 4 tol of its scale (lagged) / tangential travel error
   kNeckEquilibrium,   // a neck would pass its dihedral equilibrium a_eq by more than 2 tol
-  kNormalTurn,        // a contact normal turns by tol
-  kApproach,          // a contact's centre distance changes by tol d
+  kNormalTurn,        // a contact normal turns by 4 tol
+  kApproach,          // a contact's centre distance changes by 4 tol d
   kGapClosing,        // a non-contact pair closes its gap (contact formation)
   kGrowth,            // at most twice the previous step
   kTarget,            // the next output time or the end
   kStability,         // explicit: stability bound at the given mass scaling
-  kUnresolved,        // implicit: accepted above its limit, as shorter trials did not lower the error per step
+  kUnresolved,        // implicit: accepted above its limit (shorter trials did not lower the error per step,
+                      // or the trial budget ran out); StepStats::over_limit says by how much
   kCount
 };
 const char* StepLimitName(StepLimit limit);

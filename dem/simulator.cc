@@ -5,9 +5,9 @@
 #include <Eigen/Eigenvalues>
 
 #include <algorithm>
-#include <iomanip>
 #include <chrono>
 #include <cmath>
+#include <iomanip>
 #include <limits>
 #include <sstream>
 #include <unordered_map>
@@ -239,17 +239,9 @@ Simulator::Simulator(const Scene& scene, const SimulationOptions& options) : imp
   m.time_map = ReducedTimeMap(m.schedule, m.materials[m.reference_material]);
 
   // State.
-  DemState& s = m.state;
   const ParticleSet& ps = scene.particles;
-  s.id = ps.id;
-  s.position_m = ps.position_m;
-  s.radius_m = ps.radius_m;
-  s.material = ps.material;
-  s.flags = ps.flags;
-  s.world_from_particle = ps.world_from_particle;
-  s.velocity_m_per_s.assign(ps.size(), Vec3::Zero());
-  s.angular_velocity.assign(ps.size(), Vec3::Zero());
-  for (const Quat& q : ps.world_from_particle) s.orientation_vector.push_back(q * Vec3::UnitZ());
+  m.state = FromParticleSet(ps);
+  DemState& s = m.state;
   for (std::int64_t k = 0; k < scene.contacts.size(); ++k) {
     if (scene.contacts.flags[k] & kContactWall) continue;
     const ParticleIndex a = ps.IndexOf(scene.contacts.i[k]), b = ps.IndexOf(scene.contacts.j[k]);

@@ -67,6 +67,21 @@ double DemState::SolidVolume() const {
   return v;
 }
 
+DemState FromParticleSet(const ParticleSet& p) {
+  DemState s;
+  s.id = p.id;
+  s.position_m = p.position_m;
+  s.radius_m = p.radius_m;
+  s.material = p.material;
+  s.flags = p.flags;
+  s.world_from_particle = p.world_from_particle;
+  s.velocity_m_per_s.assign(p.size(), Vec3::Zero());
+  s.angular_velocity.assign(p.size(), Vec3::Zero());
+  s.orientation_vector.reserve(p.size());
+  for (const Quat& q : p.world_from_particle) s.orientation_vector.push_back(q * Vec3::UnitZ());
+  return s;
+}
+
 ParticleSet ToParticleSet(const DemState& s) {
   ParticleSet p;
   p.reserve(s.size());

@@ -83,6 +83,9 @@ inline Vec3 MinimumImage(Vec3 d, const Vec3& box) {
 // Writes frames in core types: positions, orientations, radii, materials, flags; contacts with ids,
 // overlaps and neck radii (kContactNeck set where a neck exists, kContactEquilibrium, kContactWall).
 ParticleSet ToParticleSet(const DemState& s);
+// The particle arrays of a state at rest from core particles (ids, positions, radii, materials, flags,
+// orientations; orientation vectors = orientation * z); no contacts.
+DemState FromParticleSet(const ParticleSet& p);
 ContactSet ToContactSet(const DemState& s);
 
 // Binary checkpoint (little-endian doubles, versioned header). Throws FileError.

@@ -216,18 +216,8 @@ int Tradeoff(const Args& a) {
 // pseudo-inertia, reduced time) per fill-reducing ordering: where the solver's time goes at this N.
 void FactorTable(const Scene& scene, const SimulationOptions& o, const std::vector<std::string>& orderings,
                  double max_gflop) {
-  DemState st;
-  const ParticleSet& p = scene.particles;
-  const std::size_t n = static_cast<std::size_t>(p.size());
-  st.id = p.id;
-  st.position_m = p.position_m;
-  st.radius_m = p.radius_m;
-  st.material.assign(n, 0);
-  st.flags.assign(n, 0);
-  st.world_from_particle.assign(n, Quat::Identity());
-  st.orientation_vector.assign(n, Vec3::UnitZ());
-  st.velocity_m_per_s.assign(n, Vec3::Zero());
-  st.angular_velocity.assign(n, Vec3::Zero());
+  DemState st = FromParticleSet(scene.particles);
+  const std::size_t n = static_cast<std::size_t>(st.size());
   Network net(scene.materials, o);
   const auto t0 = std::chrono::steady_clock::now();
   net.SeedContacts(&st);

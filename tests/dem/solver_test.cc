@@ -34,16 +34,7 @@ struct System {
   // modes are fixed only by the pseudo-inertia eps = 1e-6 (SimulationOptions default).
   explicit System(double jitter, unsigned seed) {
     const Scene sc = testing::CubicBlock(7, 6, 6, 5e-6, 0.1, 0.1, jitter, seed, mats[0]);
-    const std::size_t n = sc.particles.size();
-    s.id = sc.particles.id;
-    s.position_m = sc.particles.position_m;
-    s.radius_m = sc.particles.radius_m;
-    s.material.assign(n, 0);
-    s.flags.assign(n, 0);
-    s.world_from_particle.assign(n, Quat::Identity());
-    s.orientation_vector.assign(n, Vec3::UnitZ());
-    s.velocity_m_per_s.assign(n, Vec3::Zero());
-    s.angular_velocity.assign(n, Vec3::Zero());
+    s = FromParticleSet(sc.particles);
     net = std::make_unique<Network>(mats, opt);
     net->SeedContacts(&s);
     Regularise(1e-6);
