@@ -290,10 +290,14 @@ class Refiner {
     const double frac = fit.ok ? static_cast<double>(fit.num_inliers) / usable : 0.0;
     const double moved = fit.ok ? (fit.centre - st.centre).norm() : 0.0;
     const bool scarce = !fit.ok || fit.num_inliers < 12 || frac < 0.5 * o_.min_profile_fraction;
-    if (scarce && o_.voxel_fit && o_.model_neighbours && 2 * usable < n_dir) {
+    const bool implausible = fit.ok && (moved > 0.5 * st.r_peak + 2.0 || fit.radius < 0.5 * st.r_peak - 1.0 ||
+                                        fit.radius > 1.5 * st.r_peak + 2.0);
+    if ((scarce || implausible) && o_.voxel_fit && o_.model_neighbours && 2 * usable < n_dir) {
       // Most directions meet neighbours (dense packings, 6-10 contacts) or the border: too few
-      // profiles to fit, but no evidence against a sphere. The state stands for the voxel fit, which
-      // models the neighbours and decides (the sphere is rejected where it fails).
+      // profiles to fit, or too few and too one-sided for a sane fit (a sphere 1.5 voxels from a
+      // face with three neighbours kept 25 of 496 profiles, and their fit moved it 26 voxels), but no
+      // evidence against a sphere. The state stands for the voxel fit, which models the neighbours
+      // and decides (the sphere is rejected where it fails).
       *next = st;
       next->weak = true;
       out.valid = true;
@@ -305,9 +309,7 @@ class Refiner {
     }
     if (!fit.ok) return out;
     *used += fit.num_inliers;
-    if (scarce || moved > 0.5 * st.r_peak + 2.0 || fit.radius < 0.5 * st.r_peak - 1.0 ||
-        fit.radius > 1.5 * st.r_peak + 2.0)
-      return out;
+    if (scarce || implausible) return out;
     next->valid = true;
     next->weak = false;
     next->centre = fit.centre;
@@ -504,7 +506,15 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
         RefinedSphere& r = out[i];
         Vec3 c = r.centre_vox;
         double rad = r.radius_vox, cs = 0.0, rsg = 0.0;
-        if (VoxelFit(v, smp, nbs[i], balls, data_sigma, model, &c, &rad, &cs, &rsg)) {
+        bool fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, &c, &rad, &cs, &rsg);
+        if (!fitted && model && round == 0) {
+          // The profile fit, from few or one-sided profiles, can be further off than the voxel fit
+          // follows (SNR 5, 6-10 necks): a second start from the distance maximum.
+          c = candidates[i].centre_vox;
+          rad = candidates[i].radius_vox;
+          fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, &c, &rad, &cs, &rsg);
+        }
+        if (fitted) {
           r.centre_vox = c;
           r.radius_vox = rad;
           r.centre_sigma_vox = cs;
@@ -547,6 +557,14 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
           r.flags |= kParticleTouchesBorder;
       } else if (!ok[i] && st[i].weak) {
         r.valid = false;  // too few profiles and no voxel fit: no sphere found here
+      }
+      // With modelled neighbours the voxel fit is the measurement and the flag says whether it
+      // converged: a sphere kept for it from few profiles (flagged above) is cleared, and one where
+      // the profile fit stands flagged (in dense packings the profile fits it did not follow were the
+      // ones off by 2-4 voxels; 0.2 voxel was the worst voxel fit on the R 10 packing at SNR 5).
+      if (model && r.valid) {
+        if (ok[i]) r.flags &= ~static_cast<std::uint32_t>(kParticlePoorFit);
+        else r.flags |= kParticlePoorFit;
       }
     }
   } else {

@@ -420,10 +420,11 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   for (std::size_t k = 0; k < nb.size(); ++k) nb_balls[k] = &balls[nb[k].index];
   std::vector<std::int16_t> zone_of;
   std::vector<float> zone_s;
-  std::vector<ShellVoxel> vox =
-      CollectShell(v, smp, nb, nb_balls, *centre, *radius, band, s_max, model, &zone_of, &zone_s);
-  if (vox.size() < 200) return false;
-  std::size_t sub = std::max<std::size_t>(1, vox.size() / kSubset);
+  // The shell is collected about `origin` and `r_shell` (the start; moved when the fit drifts).
+  Vec3 origin = *centre;
+  double r_shell = *radius;
+  std::vector<ShellVoxel> vox;
+  std::size_t sub = 1;
   // Table range: the shell's t range plus the moves the acceptance test below allows.
   const double t_lo = -band - 2.5, t_hi = band + 2.5;
   BallTable table;
@@ -438,13 +439,37 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
     p(6) = std::clamp(p(6), 0.2, 5.0);
     return d.head<4>().norm();
   };
-  // IRLS on the subset (least squares for two steps, then Tukey).
-  for (int it = 0; it < kSubsetIterations; ++it) {
-    table.Build(p(3), p(6), t_lo, t_hi);
-    const double scale = it < 2 ? 0.0 : ResidualScale(vox, sub, p, table, buf);
-    const double moved = step(Accumulate(vox, sub, p, table, scale, false));
-    if (moved < 0 || std::abs(p(3) - *radius) > 2.0 || p.head<3>().norm() > 2.0) return false;
-    if (moved < 1e-3 && it >= 3) break;
+  // IRLS on the subset (least squares for two steps, then Tukey). A fit that leaves the shell's
+  // reach (2 voxels from its origin) is, with modelled neighbours, followed with a shell collected
+  // about where it went, up to kMaxShells shells and 0.3 R (at least 2 voxels) from the start: a
+  // profile fit from a handful of profiles (a sphere with 6-10 necks, a marker hole facing one of
+  // them) can start 2-3 voxels off, and the profile fit, 2 voxels off, stood where this fit stopped.
+  // Without the model the start is a profile fit from most of the sphere's directions.
+  constexpr int kMaxShells = 3;
+  const double max_total = std::max(2.0, 0.3 * *radius);
+  for (int shell = 0;; ++shell) {
+    vox = CollectShell(v, smp, nb, nb_balls, origin, r_shell, band, s_max, model, &zone_of, &zone_s);
+    if (vox.size() < 200) return false;
+    sub = std::max<std::size_t>(1, vox.size() / kSubset);
+    bool drifted = false;
+    for (int it = 0; it < kSubsetIterations; ++it) {
+      table.Build(p(3), p(6), t_lo, t_hi);
+      const double scale = it < 2 ? 0.0 : ResidualScale(vox, sub, p, table, buf);
+      const double moved = step(Accumulate(vox, sub, p, table, scale, false));
+      if (moved < 0) return false;
+      if (std::abs(p(3) - r_shell) > 2.0 || p.head<3>().norm() > 2.0) {
+        drifted = true;
+        break;
+      }
+      if (moved < 1e-3 && it >= 3) break;
+    }
+    if (!drifted) break;
+    if (!model || shell + 1 >= kMaxShells) return false;
+    origin += p.head<3>();
+    r_shell = p(3);
+    p.head<3>().setZero();
+    if ((origin - *centre).norm() > max_total || std::abs(r_shell - *radius) > max_total || !(r_shell > 1.0))
+      return false;
   }
   table.Build(p(3), p(6), t_lo, t_hi);
   // Anomalies from the residuals of the subset fit, then refit; repeated once from the whole shell
@@ -467,7 +492,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
     for (int it = 0; it < kMaskedIterations; ++it) {
       if (it > 0) table.Build(p(3), p(6), t_lo, t_hi);
       const double moved = step(Accumulate(vox, sub, p, table, scale, false));
-      if (moved < 0 || std::abs(p(3) - *radius) > 2.0 || p.head<3>().norm() > 2.0) return false;
+      if (moved < 0 || std::abs(p(3) - r_shell) > 2.0 || p.head<3>().norm() > 2.0) return false;
       if (moved < 1e-2) break;
     }
     if ((p.head<4>() - start).norm() < 0.1) break;
@@ -503,13 +528,17 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
     prev = moved;
   }
   // Accepted moves: 1 voxel from a profile fit, 2 with modelled neighbours (starts from too few profiles).
+  // (from the last shell's origin; with the model also at most max_total from the start).
   const double accept = model ? 2.0 : 1.0;
-  if (!p.allFinite() || p.head<3>().norm() > accept || std::abs(p(3) - *radius) > accept || p(5) < 0.5 || ne.n <= 7)
-    return false;  // the profile fit stands where the voxel model does not converge nearby  // the profile fit stands where the voxel model does not converge nearby
+  if (!p.allFinite() || p.head<3>().norm() > accept || std::abs(p(3) - r_shell) > accept || p(5) < 0.5 || ne.n <= 7)
+    return false;  // the profile fit stands where the voxel model does not converge nearby
+  if ((origin + p.head<3>() - *centre).norm() > (model ? max_total : accept) ||
+      std::abs(p(3) - *radius) > (model ? max_total : accept))
+    return false;
   // M-estimator covariance (Huber 1981): s^2 H^-1 with s^2 = n sum psi^2 / ((n - 7) sum psi').
   const double s2 = ne.n * ne.sum_psi2 / ((ne.n - 7.0) * std::max(1e-12, ne.sum_dpsi));
   const Mat7 cov = s2 * ne.jtj.inverse();
-  *centre += p.head<3>();
+  *centre = origin + p.head<3>();
   *radius = p(3);
   *centre_sigma = std::sqrt(std::max(0.0, (cov(0, 0) + cov(1, 1) + cov(2, 2)) / 3.0));
   *radius_sigma = std::sqrt(std::max(0.0, cov(3, 3)));

@@ -2,8 +2,10 @@
 // error curves versus SNR and blur, and refinement settings (profiles, iterations, interpolation).
 // Usage: segmentation_bench [edge_voxels=256] [threads=2] [radius_vox=10] [speed_only=0] [slab_budget_mib=0]
 //        [model_neighbours=0] (sets segmentation.refine.model_neighbours for the speed run)
-//        segmentation_bench cases [threads=2] [model_neighbours=0]   (the independent-cases table only)
+//        segmentation_bench cases [threads=2] [model_neighbours=0] [ONLY]   (the independent-cases table
+//        only; ONLY keeps the cases whose label, e.g. "packing R 10 blur 1.5 snr 10", contains it)
 // (slab_budget_mib > 0 sets segmentation.slabs.memory_budget_bytes, to show slab-bounded memory).
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -24,6 +26,7 @@ namespace {
 struct Errors {
   int truth = 0, found = 0, missed = 0, extra = 0;
   double centre_rms = 0, radius_rms = 0;
+  double centre_p50 = 0, centre_max = 0;  // median and largest centre error (vox)
 };
 
 Errors Compare(const ParticleSet& truth, const ParticleSet& det, double vs) {
@@ -32,6 +35,7 @@ Errors Compare(const ParticleSet& truth, const ParticleSet& det, double vs) {
   std::vector<int> hits(truth.size(), 0);
   double sc = 0, sr = 0;
   int n = 0;
+  std::vector<double> errs;
   for (std::int64_t k = 0; k < det.size(); ++k) {
     std::int64_t best = -1;
     double bd = 1e30;
@@ -46,12 +50,18 @@ Errors Compare(const ParticleSet& truth, const ParticleSet& det, double vs) {
     ++hits[best];
     if (det.flags[k] & kParticleTouchesBorder) continue;
     sc += std::pow(bd / vs, 2);
+    errs.push_back(bd / vs);
     sr += std::pow((det.radius_m[k] - truth.radius_m[best]) / vs, 2);
     ++n;
   }
   for (int h : hits) e.missed += h == 0, e.found += h > 0, e.extra += std::max(0, h - 1);
   e.centre_rms = n ? std::sqrt(sc / n) : 0;
   e.radius_rms = n ? std::sqrt(sr / n) : 0;
+  if (!errs.empty()) {
+    std::sort(errs.begin(), errs.end());
+    e.centre_p50 = errs[errs.size() / 2];
+    e.centre_max = errs.back();
+  }
   return e;
 }
 
@@ -119,7 +129,7 @@ bool ReadCachedScan(const std::string& path, AnyVolume* scan) {
 // Independent cases: lattices of R = 8, 15, 30 and random (force-biased) sintered packings of
 // R = 10 and 15 (packing_scene.h: random neighbour directions, 6-10 contacts, Coble necks
 // a/R 0.2-0.5), two marker holes per sphere, at every blur and SNR of the range.
-void IndependentCases(bool model_neighbours) {
+void IndependentCases(bool model_neighbours, const std::string& only) {
   std::printf("independent cases (two markers per sphere, refine.model_neighbours = %d): case blur snr -> found/truth, extra, centre rms, radius rms (vox; spheres not cut by the faces), refine CPU s\n",
               model_neighbours ? 1 : 0);
   SegmentationOptions o;
@@ -134,6 +144,9 @@ void IndependentCases(bool model_neighbours) {
   for (const Case& c : cases)
     for (double blur : {0.7, 1.0, 1.5})
       for (double snr : {5.0, 10.0, 20.0}) {
+        char label[96];
+        std::snprintf(label, sizeof label, "%s blur %.1f snr %.0f", c.name, blur, snr);
+        if (!only.empty() && std::string(label).find(only) == std::string::npos) continue;
         testing::LatticeScene scene;
         if (c.packing) {
           testing::PackingSceneOptions po;
@@ -154,8 +167,9 @@ void IndependentCases(bool model_neighbours) {
         const VolumeF32 v = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, scene.render);
         const auto res = SegmentScan(v, o);
         const Errors e = Compare(scene.particles, res.scan.particles, 1e-6);
-        std::printf("  %-12s blur %.1f snr %4.0f: %d/%d extra %d  centre %.4f  radius %.4f  refine %.2f s CPU\n", c.name, blur,
-                    snr, e.found, e.truth, e.extra, e.centre_rms, e.radius_rms, res.summary.cpu_s.at("refine"));
+        std::printf("  %-12s blur %.1f snr %4.0f: %d/%d extra %d  centre %.4f (median %.4f, max %.3f)  radius %.4f  refine %.2f s CPU\n",
+                    c.name, blur, snr, e.found, e.truth, e.extra, e.centre_rms, e.centre_p50, e.centre_max, e.radius_rms,
+                    res.summary.cpu_s.at("refine"));
         std::fflush(stdout);
       }
 }
@@ -163,7 +177,7 @@ void IndependentCases(bool model_neighbours) {
 int main(int argc, char** argv) {
   if (argc > 1 && std::string(argv[1]) == "cases") {
     omp_set_num_threads(argc > 2 ? std::atoi(argv[2]) : 2);
-    IndependentCases(argc > 3 && std::atoi(argv[3]) != 0);
+    IndependentCases(argc > 3 && std::atoi(argv[3]) != 0, argc > 4 ? argv[4] : "");
     return 0;
   }
   const std::int64_t edge = argc > 1 ? std::atoll(argv[1]) : 256;
