@@ -59,7 +59,8 @@ struct CandidateOptions {
   std::int64_t max_hole_voxels = 2000;  // closed pores (6-connected) smaller than this are filled
   double min_radius_vox = 2.5;        // maxima whose radius (distance + 0.5) is smaller are dropped
   double max_radius_vox = 48.0;       // largest expected radius (sets the slab halo), > min_radius
-  double suppression_fraction = 0.5;  // drop a maximum j if |c_i - c_j| < r_i + f r_j for a larger i
+  double suppression_fraction = 0.25;  // drop a maximum j if |c_i - c_j| < r_i + f r_j for a larger i
+                                       // (0.5 lost necked R = 8 spheres at SNR 5: docs/segmentation.md)
   int binning = 2;                    // candidates on b x b x b block means (1 = full resolution, 1..4):
                                       // b^3 less work and memory; the refinement is at full resolution
   void Check() const;

@@ -267,6 +267,10 @@ class Refiner {
         const double proj = vc.dot(d);
         if (proj <= 0) continue;
         const double reach = n.radius * (1.0 + o_.neighbour_margin) + 2.0 * ps.sigma_e;
+        // A "neighbour" whose enlarged sphere holds this centre is another maximum of the same
+        // sphere (a coarse plateau: the four binned maxima of a sphere of radius 3), not a
+        // neighbour: every ray would start inside it and none would be cast.
+        if (vc.squaredNorm() < reach * reach) continue;
         const double perp2 = (vc - proj * d).squaredNorm();
         if (perp2 < reach * reach) clear = std::min(clear, proj - std::sqrt(reach * reach - perp2));
       }
@@ -379,6 +383,10 @@ std::vector<std::vector<Neighbour>> FindNeighbours(const std::vector<State>& st,
           for (std::size_t j : it->second) {
             if (j == i) continue;
             const double dist = (st[j].centre - st[i].centre).norm();
+            // A centre inside the other's sphere: a duplicate of this sphere (two maxima of one
+            // plateau; removed after the refinement), not a neighbour, which it would make exclude
+            // every profile of both. Distinct spheres are >= 1.75 R apart up to necks a/R = 0.7.
+            if (dist < std::max(st[i].radius, st[j].radius)) continue;
             if (dist < (st[i].radius + st[j].radius) * (1.0 + margin) + extra)
               out[i].push_back({st[j].centre, st[j].radius, j});
           }
@@ -478,7 +486,8 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
   }
   // Final voxel-model fit of every sphere (edge blur of the data: interpolation excluded). The
   // neighbours' blurred balls enter the model up to where their tails (4 sigma) leave the shell
-  // (3 sigma + 1); a candidate closer than half the larger radius is a duplicate, not a neighbour.
+  // (3 sigma + 1); a candidate whose centre lies inside the sphere is a duplicate, not a neighbour
+  // (FindNeighbours).
   if (o.voxel_fit && !rs.stopped) {
     const double data_sigma = std::sqrt(std::max(0.04, sigma_e * sigma_e - 1.0 / 6.0));
     const double band = 3.0 * std::max(0.3, data_sigma) + 1.0;
@@ -490,10 +499,6 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
     for (std::size_t i = 0; i < n; ++i)
       if (model && st[i].valid) balls[i] = NeighbourBall(st[i].radius, std::max(0.3, data_sigma));
     const Sampler<T> smp(v, levels, false);
-    for (std::size_t i = 0; i < n && model; ++i)
-      std::erase_if(nbs[i], [&](const Neighbour& nb) {
-        return (nb.centre - st[i].centre).norm() < 0.5 * std::max(nb.radius, st[i].radius);
-      });
     // Two rounds: the second refits, from its first result, every sphere facing which a neighbour's
     // surface moved by more than a quarter voxel in the first, with the neighbours' voxel-fitted
     // spheres (in dense packings the profile fits the first round models them with are off by a few

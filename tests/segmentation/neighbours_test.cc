@@ -106,5 +106,29 @@ TEST(SegmentationNeighbours, BlurredPackingIsFoundWholeAndOffSpheresAreFlagged) 
   }
 }
 
+// Rows of R = 8 spheres joined by necks a/R = 0.5 (centres 1.875 R apart) at blur 1.5 and SNR 5: the
+// binned distance maxima overstate the radius by ~1.2 voxel and sit up to ~1.7 voxel off centre, and
+// with the suppression fraction 0.5 three of the 36 spheres were suppressed by their neighbours.
+TEST(SegmentationNeighbours, NeckedSmallSpheresAtLowSnrAreNotSuppressed) {
+  const double r = 8.0;
+  const auto e = static_cast<std::int64_t>(std::ceil(4 * (2.1 * r + 3.0) + 8.0));
+  auto scene = testing::MakeLattice({e, e, e}, 4, 3, 3, r, 0.1, 0.5, 1.0, 3.0, 2, 17);
+  scene.render.imaging.psf_sigma_vox = 1.5;
+  scene.render.imaging.snr = 5.0;
+  const VolumeF32 v = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, scene.render);
+  for (bool model : {false, true}) {
+    SegmentationOptions o;
+    o.refine.model_neighbours = model;
+    const auto res = SegmentScan(v, o);
+    std::vector<int> hits(scene.particles.size(), 0);
+    for (std::int64_t k = 0; k < res.scan.particles.size(); ++k) {
+      const auto [t, d] = testing::NearestSphere(scene.particles, res.scan.particles.position_m[k]);
+      if (t >= 0 && d < 0.5 * scene.particles.radius_m[t]) ++hits[t];
+    }
+    for (std::size_t t = 0; t < hits.size(); ++t) EXPECT_EQ(hits[t], 1) << "sphere " << t << ", model " << model;
+    EXPECT_EQ(res.scan.particles.size(), scene.particles.size()) << "model " << model;
+  }
+}
+
 }  // namespace
 }  // namespace tomosinter
