@@ -83,9 +83,10 @@ struct RefineOptions {
   double psf_sigma_vox = -1.0;      // blur of the edge (PSF + partial volume); < 0 = estimate
   bool correct_curvature_bias = true;  // add sigma^2 / R to the maximum-gradient radius
   bool voxel_fit = true;            // finish with a fit of the blurred-ball model to the shell voxels
-  bool model_neighbours = false;    // voxel fit: model the neighbours' blurred balls instead of masking
+  bool model_neighbours = true;     // voxel fit: model the neighbours' blurred balls instead of masking
                                     // R_k + 3 sigma + 1 about them, mask necks and marker holes from the
-                                    // residuals, keep spheres short of profiles for it (dense packings)
+                                    // residuals, keep spheres short of profiles for it (dense packings;
+                                    // false: the masking fit, which loses spheres there at blur >= 1)
   double max_residual_vox = 0.75;   // RMS fit residual above which a sphere is flagged poor fit
   double min_profile_fraction = 0.2;  // fewer inlier profiles (fraction) = poor fit; < 0.5x = rejected
   void Check() const;

@@ -57,19 +57,29 @@ TEST(SegmentationBinning, RefinedSpheresDoNotDependOnTheBinning) {
   const Shape3 shape{72, 48, 40};
   auto scene = MakeLattice(shape, 3, 2, 1, 10.0, 0.1, 0.5, 1.0, 3.0, 1, 37);
   const VolumeF32 v = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, scene.render);
-  SegmentationOptions full, binned;
-  full.candidates.binning = 1;
-  binned.candidates.binning = 2;
-  const auto a = SegmentScan(v, full), b = SegmentScan(v, binned);
-  ASSERT_EQ(a.scan.particles.size(), scene.particles.size());
-  ASSERT_EQ(b.scan.particles.size(), scene.particles.size());
-  // The refinement converges from either start: the same fit up to its own iteration tolerance.
-  for (std::int64_t k = 0; k < b.scan.particles.size(); ++k) {
-    const auto [j, best] = NearestSphere(a.scan.particles, b.scan.particles.position_m[k]);
-    EXPECT_LT(best / v.voxel_size_m(), 0.02);
-    EXPECT_NEAR(a.scan.particles.radius_m[j] / v.voxel_size_m(), b.scan.particles.radius_m[k] / v.voxel_size_m(), 0.02);
+  for (bool model : {false, true}) {
+    SegmentationOptions full, binned;
+    full.candidates.binning = 1;
+    binned.candidates.binning = 2;
+    full.refine.model_neighbours = binned.refine.model_neighbours = model;
+    const auto a = SegmentScan(v, full), b = SegmentScan(v, binned);
+    ASSERT_EQ(a.scan.particles.size(), scene.particles.size());
+    ASSERT_EQ(b.scan.particles.size(), scene.particles.size());
+    // Masking neighbours: the refinement converges from either start to the same fit up to its own
+    // iteration tolerance. Modelling them (the default): the neck-zone and marker masks are discrete
+    // decisions taken from the first fit, and two starts 1-2 voxels apart can end with different
+    // masks, measured 0.032 and 0.039 voxel apart in 2 of these 6 spheres (about the centre's RMS
+    // error at R 10, blur 1, SNR 10: 0.045 at R 8 and 0.012 at R 15 in `segmentation_bench cases`);
+    // bounded here at 0.05 (open: a start-free mask).
+    const double tol = model ? 0.05 : 0.02;
+    for (std::int64_t k = 0; k < b.scan.particles.size(); ++k) {
+      const auto [j, best] = NearestSphere(a.scan.particles, b.scan.particles.position_m[k]);
+      EXPECT_LT(best / v.voxel_size_m(), tol) << "model_neighbours " << model;
+      EXPECT_NEAR(a.scan.particles.radius_m[j] / v.voxel_size_m(), b.scan.particles.radius_m[k] / v.voxel_size_m(), tol)
+          << "model_neighbours " << model;
+    }
+    EXPECT_EQ(a.summary.num_contacts, b.summary.num_contacts) << "model_neighbours " << model;
   }
-  EXPECT_EQ(a.summary.num_contacts, b.summary.num_contacts);
 }
 
 TEST(SegmentationBinning, OptionIsChecked) {
