@@ -1,8 +1,9 @@
 // Segmentation benchmark: speed (voxels/s, particles/s, peak memory) on a large necked lattice, the
 // error curves versus SNR and blur, and refinement settings (profiles, iterations, interpolation).
 // Usage: segmentation_bench [edge_voxels=256] [threads=2] [radius_vox=10] [speed_only=0] [slab_budget_mib=0]
-//        [model_neighbours=0] (sets segmentation.refine.model_neighbours for the speed run)
-//        segmentation_bench cases [threads=2] [model_neighbours=0] [ONLY]   (the independent-cases table
+//        [model_neighbours=1] (sets segmentation.refine.model_neighbours for the speed run; the
+//        default is the library's)
+//        segmentation_bench cases [threads=2] [model_neighbours=1] [ONLY]   (the independent-cases table
 //        only; ONLY keeps the cases whose label, e.g. "packing R 10 blur 1.5 snr 10", contains it)
 // (slab_budget_mib > 0 sets segmentation.slabs.memory_budget_bytes, to show slab-bounded memory).
 #include <algorithm>
@@ -177,7 +178,7 @@ void IndependentCases(bool model_neighbours, const std::string& only) {
 int main(int argc, char** argv) {
   if (argc > 1 && std::string(argv[1]) == "cases") {
     omp_set_num_threads(argc > 2 ? std::atoi(argv[2]) : 2);
-    IndependentCases(argc > 3 && std::atoi(argv[3]) != 0, argc > 4 ? argv[4] : "");
+    IndependentCases(argc > 3 ? std::atoi(argv[3]) != 0 : RefineOptions{}.model_neighbours, argc > 4 ? argv[4] : "");
     return 0;
   }
   const std::int64_t edge = argc > 1 ? std::atoll(argv[1]) : 256;
@@ -185,7 +186,7 @@ int main(int argc, char** argv) {
   const double radius = argc > 3 ? std::atof(argv[3]) : 10.0;
   const bool speed_only = argc > 4 && std::atoi(argv[4]) != 0;
   const std::int64_t slab_budget_mib = argc > 5 ? std::atoll(argv[5]) : 0;
-  const bool model_neighbours = argc > 6 && std::atoi(argv[6]) != 0;
+  const bool model_neighbours = argc > 6 ? std::atoi(argv[6]) != 0 : RefineOptions{}.model_neighbours;
   omp_set_num_threads(threads);
   using Clock = std::chrono::steady_clock;
   // 1. Speed on a uint16 scan: lattice of R ~ 10 spheres (necks a/R = 0.3), SNR 10, blur 1.
