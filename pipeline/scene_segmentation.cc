@@ -92,6 +92,7 @@ void ReadSegmentationOptions(OptionReader& s, SegmentationOptions* o) {
     t.Get("model_neighbours", &r.model_neighbours);
     t.Get("max_residual_vox", &r.max_residual_vox);
     t.Get("min_profile_fraction", &r.min_profile_fraction);
+    t.Get("markers_per_particle", &r.markers_per_particle);
   }
   {
     auto& t = s.Table("contacts");
@@ -168,6 +169,7 @@ std::string SegmentationOptionsToml(const SegmentationOptions& o) {
   w.Put("model_neighbours", r.model_neighbours);
   w.Put("max_residual_vox", r.max_residual_vox);
   w.Put("min_profile_fraction", r.min_profile_fraction);
+  w.Put("markers_per_particle", r.markers_per_particle);
   w.Section("segmentation.contacts");
   w.Put("search_gap_vox", o.contacts.search_gap_vox);
   w.Put("ambiguous_gap_vox", o.contacts.ambiguous_gap_vox);

@@ -78,6 +78,8 @@ void RefineOptions::Check() const {
   CheckOption(max_residual_vox > 0.0, "segmentation.refine.max_residual_vox", max_residual_vox, "> 0");
   CheckOption(min_profile_fraction > 0.0 && min_profile_fraction < 1.0,
               "segmentation.refine.min_profile_fraction", min_profile_fraction, "0 < f < 1");
+  CheckOption(markers_per_particle >= 0 && markers_per_particle <= 8, "segmentation.refine.markers_per_particle",
+              markers_per_particle, "0..8");
 }
 
 void ContactOptions::Check() const {

@@ -87,6 +87,9 @@ struct RefineOptions {
                                     // R_k + 3 sigma + 1 about them, mask necks and marker holes from the
                                     // residuals, keep spheres short of profiles for it (dense packings;
                                     // false: the masking fit, which loses spheres there at blur >= 1)
+  int markers_per_particle = 2;     // marker holes drilled per particle (0 = none): with modelled
+                                    // neighbours, up to this many residual deficits per sphere below
+                                    // -2.5 robust sigmas are masked as holes too (docs/segmentation.md)
   double max_residual_vox = 0.75;   // RMS fit residual above which a sphere is flagged poor fit
   double min_profile_fraction = 0.2;  // fewer inlier profiles (fraction) = poor fit; < 0.5x = rejected
   void Check() const;

@@ -272,7 +272,7 @@ Vec3 CubeCellCentre(int cell, int n) {
 //    more than a tenth of the cells are outliers (the model itself is wrong there).
 std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::vector<std::int16_t>& zone_of,
                                 const std::vector<float>& zone_s, int num_nb, const Vec7& p, const BallTable& table,
-                                double sigma, double s_lo, double s_max, std::vector<double>& buf) {
+                                double sigma, double s_lo, double s_max, int expected_holes, std::vector<double>& buf) {
   const std::size_t n = vox.size();
   std::vector<float> res(n);
   for (std::size_t i = 0; i < n; ++i) {
@@ -335,6 +335,7 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
   std::vector<double> z(cells, 0.0);
   std::vector<char> outlier(cells, 0);
   int num_out = 0;
+  double z_scale = 0.0;  // robust scale of the cell scores (0: too few cells to test)
   for (int round = 0; round < 2 && use.size() >= 16; ++round) {
     // Smooth part: D_c = n_c (alpha + beta . d_c), weighted least squares over the inlier cells.
     Eigen::Matrix4d ata = Eigen::Matrix4d::Zero();
@@ -354,11 +355,47 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
       buf.push_back(std::abs(z[c]));
     }
     const double sz = std::max(1.0, 1.4826 * Median(buf));
+    z_scale = sz;
     num_out = 0;
     for (int c : use) {
       outlier[c] = std::abs(z[c]) > 4.0 * sz;
       num_out += outlier[c];
     }
+  }
+  // 3. Expected holes: a marker hole of 2.5 x 3.5 voxels at blur 1.5 and SNR 10 shows at only 3-5
+  //    sigmas per cell, below the test above, yet biases the centre by ~0.03 voxel (R 8 lattice: 0.039
+  //    / 0.063 / 0.096 voxel with 0 / 1 / 2 holes per sphere). Where the experiment drilled holes,
+  //    up to `expected_holes` of the most negative cells (deficits: a hole removes solid) below
+  //    -kHoleZ robust sigmas and not beside a removed cell are removed as well. With no hole there,
+  //    it costs a cell of noise: 0.039 -> 0.040 voxel on the hole-free lattice.
+  //    Deficits the test above already removed count as holes found (cells beside each other as one).
+  constexpr double kHoleZ = 2.5;
+  int holes_found = 0;
+  {
+    std::vector<Vec3> found;
+    for (int c : use) {
+      if (!outlier[c] || z[c] >= 0.0) continue;
+      bool counted = false;
+      for (const Vec3& f : found) counted = counted || (f - centre_dir[c]).squaredNorm() < 9.0 / (m * m);
+      if (!counted) found.push_back(centre_dir[c]);
+    }
+    holes_found = static_cast<int>(found.size());
+  }
+  for (int h = holes_found; h < expected_holes && z_scale > 0.0; ++h) {
+    int best = -1;
+    for (int c : use) {
+      if (outlier[c] || z[c] > -kHoleZ * z_scale) continue;
+      bool beside = false;
+      for (int o : use)
+        if (outlier[o] && (centre_dir[o] - centre_dir[c]).squaredNorm() < 9.0 / (m * m)) {
+          beside = true;
+          break;
+        }
+      if (!beside && (best < 0 || z[c] < z[best])) best = c;
+    }
+    if (best < 0) break;
+    outlier[best] = 1;
+    ++num_out;
   }
   if (num_out > 0 && 10 * num_out <= static_cast<int>(use.size())) {
     std::vector<Vec3> out_dir;
@@ -404,8 +441,8 @@ NeighbourBall::NeighbourBall(double r, double s) : reach_(4.0 * s + 0.5), t0_(-r
 // update (or the next one predicted) is below 1e-4 voxel: typically 1.5 passes over the shell.
 template <typename T>
 bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
-              const std::vector<NeighbourBall>& balls, double sigma, bool model, Vec3* centre, double* radius,
-              double* centre_sigma, double* radius_sigma) {
+              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, Vec3* centre,
+              double* radius, double* centre_sigma, double* radius_sigma) {
   constexpr std::size_t kSubset = 2500;
   constexpr int kSubsetIterations = 12, kFullIterations = 4, kMaskedIterations = 3;
   Vec7 p;
@@ -480,7 +517,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   for (int round = 0; round < (model ? 2 : 0); ++round) {
     table.Build(p(3), p(6), t_lo, t_hi);
     const std::vector<char> drop =
-        MaskAnomalies(all, zone_of, zone_s, static_cast<int>(nb.size()), p, table, p(6), s_lo, s_max, buf);
+        MaskAnomalies(all, zone_of, zone_s, static_cast<int>(nb.size()), p, table, p(6), s_lo, s_max, expected_holes, buf);
     vox.clear();
     for (std::size_t i = 0; i < all.size(); ++i)
       if (!drop[i]) vox.push_back(all[i]);
@@ -546,13 +583,13 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
 }
 
 template bool VoxelFit(const Volume<std::uint8_t>& v, const Sampler<std::uint8_t>& smp, const std::vector<Neighbour>& nb,
-              const std::vector<NeighbourBall>& balls, double sigma, bool model, Vec3* centre, double* radius,
-              double* centre_sigma, double* radius_sigma);
+              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, Vec3* centre,
+              double* radius, double* centre_sigma, double* radius_sigma);
 template bool VoxelFit(const Volume<std::uint16_t>& v, const Sampler<std::uint16_t>& smp, const std::vector<Neighbour>& nb,
-              const std::vector<NeighbourBall>& balls, double sigma, bool model, Vec3* centre, double* radius,
-              double* centre_sigma, double* radius_sigma);
+              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, Vec3* centre,
+              double* radius, double* centre_sigma, double* radius_sigma);
 template bool VoxelFit(const Volume<float>& v, const Sampler<float>& smp, const std::vector<Neighbour>& nb,
-              const std::vector<NeighbourBall>& balls, double sigma, bool model, Vec3* centre, double* radius,
-              double* centre_sigma, double* radius_sigma);
+              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, Vec3* centre,
+              double* radius, double* centre_sigma, double* radius_sigma);
 
 }  // namespace tomosinter::refine_detail

@@ -55,6 +55,7 @@ class NeighbourBall {
 // neighbour are modelled rather than masked: in a random packing with 6-10 contacts a mask of
 // R_k + 3 sigma + 1 about every neighbour left too little of the shell. Lenses, neck fillets and
 // marker holes, which the model lacks, are found from the residuals after a first fit on a subset
+// (with the model, up to `expected_holes` deficits per sphere even below the outlier test)
 // and removed (MaskAnomalies), then the fit is finished on the rest.
 // Uses every voxel of the edge, not one sample per profile: the noise-limited error shrinks to
 // about the Cramer-Rao bound of the shell, and the model has no curvature bias.
@@ -65,7 +66,7 @@ class NeighbourBall {
 // update (or the next one predicted) is below 1e-4 voxel: typically 1.5 passes over the shell.
 template <typename T>
 bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
-              const std::vector<NeighbourBall>& balls, double sigma, bool model, Vec3* centre, double* radius,
-              double* centre_sigma, double* radius_sigma);
+              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, Vec3* centre,
+              double* radius, double* centre_sigma, double* radius_sigma);
 
 }  // namespace tomosinter::refine_detail

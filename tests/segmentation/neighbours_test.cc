@@ -130,5 +130,42 @@ TEST(SegmentationNeighbours, NeckedSmallSpheresAtLowSnrAreNotSuppressed) {
   }
 }
 
+// The hole prior (refine.markers_per_particle): at blur 1.5 and SNR 10 a 2.5 x 3.5 voxel marker hole
+// sits below the residual-patch test, yet two of them per R = 8 sphere raise the centre RMS from
+// 0.039 to 0.096 voxel. Masking up to two deficits per sphere must cut that, and cost little where
+// there are no holes.
+double LatticeCentreRms(int holes_drilled, int holes_expected) {
+  const double r = 8.0;
+  const auto e = static_cast<std::int64_t>(std::ceil(4 * (2.1 * r + 3.0) + 8.0));
+  auto scene = testing::MakeLattice({e, e, e}, 4, 3, 3, r, 0.1, 0.5, 1.0, 3.0, holes_drilled, 17);
+  scene.render.imaging.psf_sigma_vox = 1.5;
+  const VolumeF32 v = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, scene.render);
+  SegmentationOptions o;
+  o.refine.markers_per_particle = holes_expected;
+  const auto res = SegmentScan(v, o);
+  EXPECT_EQ(res.scan.particles.size(), scene.particles.size());
+  double e2 = 0.0;
+  for (std::int64_t k = 0; k < res.scan.particles.size(); ++k)
+    e2 += std::pow(testing::NearestSphere(scene.particles, res.scan.particles.position_m[k]).second / 1e-6, 2);
+  return std::sqrt(e2 / std::max<std::int64_t>(1, res.scan.particles.size()));
+}
+
+TEST(SegmentationNeighbours, ExpectedMarkerHolesAreMasked) {
+  const double with_prior = LatticeCentreRms(2, 2), without = LatticeCentreRms(2, 0);
+  // Measured 0.074 against 0.096 voxel.
+  EXPECT_LT(with_prior, 0.85 * without);
+  EXPECT_LT(with_prior, 0.085);
+  // No holes drilled: measured 0.040 against 0.039 voxel.
+  EXPECT_LT(LatticeCentreRms(0, 2), LatticeCentreRms(0, 0) + 0.01);
+}
+
+TEST(SegmentationNeighbours, MarkerCountIsChecked) {
+  RefineOptions o;
+  o.markers_per_particle = -1;
+  EXPECT_THROW(o.Check(), OptionError);
+  o.markers_per_particle = 9;
+  EXPECT_THROW(o.Check(), OptionError);
+}
+
 }  // namespace
 }  // namespace tomosinter

@@ -72,10 +72,19 @@ TEST(SegmentationRefine, VoxelFitNoiseFreeIsUnbiased) {
       const VolumeF32 v = RenderSpheres({48, 48, 48}, {{c, r}}, blur, 0.0, 100, 200, 3 + t);
       GreyLevels g{100, 200, 150, 0, 0, "manual"};
       RefineOptions o;
+      // The model itself, without the marker-hole prior (which masks the two most negative residual
+      // cells even where no hole is: its cost is bounded below).
+      o.markers_per_particle = 0;
       const auto out = RefineSpheres(v, {{c.array().round().matrix(), r - 0.7}}, g, o, nullptr, nullptr);
       ASSERT_TRUE(out[0].valid);
       EXPECT_LT((out[0].centre_vox - c).norm(), 0.005) << blur << " r " << r;
       EXPECT_LT(std::abs(out[0].radius_vox - r), 0.005) << blur << " r " << r;
+      // With the default prior of two holes and none there: measured up to 0.0098 voxel.
+      o.markers_per_particle = 2;
+      const auto prior = RefineSpheres(v, {{c.array().round().matrix(), r - 0.7}}, g, o, nullptr, nullptr);
+      ASSERT_TRUE(prior[0].valid);
+      EXPECT_LT((prior[0].centre_vox - c).norm(), 0.015) << blur << " r " << r;
+      EXPECT_LT(std::abs(prior[0].radius_vox - r), 0.015) << blur << " r " << r;
     }
   }
 }
