@@ -381,21 +381,23 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
     }
     holes_found = static_cast<int>(found.size());
   }
-  for (int h = holes_found; h < expected_holes && z_scale > 0.0; ++h) {
-    int best = -1;
-    for (int c : use) {
-      if (outlier[c] || z[c] > -kHoleZ * z_scale) continue;
-      bool beside = false;
-      for (int o : use)
-        if (outlier[o] && (centre_dir[o] - centre_dir[c]).squaredNorm() < 9.0 / (m * m)) {
-          beside = true;
-          break;
-        }
-      if (!beside && (best < 0 || z[c] < z[best])) best = c;
+  if (holes_found < expected_holes && z_scale > 0.0) {
+    std::vector<Vec3> removed;  // directions of the removed cells (few)
+    for (int c : use)
+      if (outlier[c]) removed.push_back(centre_dir[c]);
+    for (int h = holes_found; h < expected_holes; ++h) {
+      int best = -1;
+      for (int c : use) {
+        if (outlier[c] || z[c] > -kHoleZ * z_scale || (best >= 0 && z[c] >= z[best])) continue;
+        bool beside = false;
+        for (const Vec3& o : removed) beside = beside || (o - centre_dir[c]).squaredNorm() < 9.0 / (m * m);
+        if (!beside) best = c;
+      }
+      if (best < 0) break;
+      outlier[best] = 1;
+      removed.push_back(centre_dir[best]);
+      ++num_out;
     }
-    if (best < 0) break;
-    outlier[best] = 1;
-    ++num_out;
   }
   if (num_out > 0 && 10 * num_out <= static_cast<int>(use.size())) {
     std::vector<Vec3> out_dir;
