@@ -492,6 +492,7 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
     const double data_sigma = std::sqrt(std::max(0.04, sigma_e * sigma_e - 1.0 / 6.0));
     const double band = 3.0 * std::max(0.3, data_sigma) + 1.0;
     const bool model = o.model_neighbours;
+    const int holes = model ? o.markers_per_particle : 0;  // the hole prior needs the modelled fit's masks
     auto nbs = model ? FindNeighbours(st, 0.0, 2.0 * band + 1.0)
                      : FindNeighbours(st, o.neighbour_margin, 2.0 * sigma_e + 1.0);
     std::vector<NeighbourBall> balls(n);
@@ -511,13 +512,13 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
         RefinedSphere& r = out[i];
         Vec3 c = r.centre_vox;
         double rad = r.radius_vox, cs = 0.0, rsg = 0.0;
-        bool fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, model ? o.markers_per_particle : 0, &c, &rad, &cs, &rsg);
+        bool fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, &c, &rad, &cs, &rsg);
         if (!fitted && model && round == 0) {
           // The profile fit, from few or one-sided profiles, can be further off than the voxel fit
           // follows (SNR 5, 6-10 necks): a second start from the distance maximum.
           c = candidates[i].centre_vox;
           rad = candidates[i].radius_vox;
-          fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, model ? o.markers_per_particle : 0, &c, &rad, &cs, &rsg);
+          fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, &c, &rad, &cs, &rsg);
         }
         if (fitted) {
           r.centre_vox = c;
@@ -566,7 +567,7 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
       // With modelled neighbours the voxel fit is the measurement and the flag says whether it
       // converged: a sphere kept for it from few profiles (flagged above) is cleared, and one where
       // the profile fit stands flagged (in dense packings the profile fits it did not follow were the
-      // ones off by 2-4 voxels; 0.2 voxel was the worst voxel fit on the R 10 packing at SNR 5).
+      // ones off by 2-4 voxels; 0.21 voxel was the worst voxel fit on the R 10 packing at blur 1.5, SNR 5).
       if (model && r.valid) {
         if (ok[i]) r.flags &= ~static_cast<std::uint32_t>(kParticlePoorFit);
         else r.flags |= kParticlePoorFit;

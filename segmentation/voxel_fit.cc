@@ -370,29 +370,24 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
   //    it costs a cell of noise: 0.039 -> 0.040 voxel on the hole-free lattice.
   //    Deficits the test above already removed count as holes found (cells beside each other as one).
   constexpr double kHoleZ = 2.5;
-  int holes_found = 0;
-  {
-    std::vector<Vec3> found;
+  if (expected_holes > 0 && z_scale > 0.0) {
+    // Within 1.5 cell widths of any of `dirs` (cells beside each other).
+    const auto beside = [&](const std::vector<Vec3>& dirs, const Vec3& d) {
+      for (const Vec3& o : dirs)
+        if ((o - d).squaredNorm() < 9.0 / (m * m)) return true;
+      return false;
+    };
+    std::vector<Vec3> removed, holes;  // directions of the removed cells; one per deficit found
     for (int c : use) {
-      if (!outlier[c] || z[c] >= 0.0) continue;
-      bool counted = false;
-      for (const Vec3& f : found) counted = counted || (f - centre_dir[c]).squaredNorm() < 9.0 / (m * m);
-      if (!counted) found.push_back(centre_dir[c]);
+      if (!outlier[c]) continue;
+      if (z[c] < 0.0 && !beside(holes, centre_dir[c])) holes.push_back(centre_dir[c]);
+      removed.push_back(centre_dir[c]);
     }
-    holes_found = static_cast<int>(found.size());
-  }
-  if (holes_found < expected_holes && z_scale > 0.0) {
-    std::vector<Vec3> removed;  // directions of the removed cells (few)
-    for (int c : use)
-      if (outlier[c]) removed.push_back(centre_dir[c]);
-    for (int h = holes_found; h < expected_holes; ++h) {
+    for (int h = static_cast<int>(holes.size()); h < expected_holes; ++h) {
       int best = -1;
-      for (int c : use) {
-        if (outlier[c] || z[c] > -kHoleZ * z_scale || (best >= 0 && z[c] >= z[best])) continue;
-        bool beside = false;
-        for (const Vec3& o : removed) beside = beside || (o - centre_dir[c]).squaredNorm() < 9.0 / (m * m);
-        if (!beside) best = c;
-      }
+      for (int c : use)
+        if (!outlier[c] && z[c] <= -kHoleZ * z_scale && (best < 0 || z[c] < z[best]) && !beside(removed, centre_dir[c]))
+          best = c;
       if (best < 0) break;
       outlier[best] = 1;
       removed.push_back(centre_dir[best]);

@@ -34,9 +34,8 @@ Errors Compare(const ParticleSet& truth, const ParticleSet& det, double vs) {
   Errors e;
   e.truth = static_cast<int>(truth.size());
   std::vector<int> hits(truth.size(), 0);
-  double sc = 0, sr = 0;
-  int n = 0;
-  std::vector<double> errs;
+  double sr = 0;
+  std::vector<double> errs;  // centre errors (vox) of the spheres not cut by the faces
   for (std::int64_t k = 0; k < det.size(); ++k) {
     std::int64_t best = -1;
     double bd = 1e30;
@@ -50,15 +49,16 @@ Errors Compare(const ParticleSet& truth, const ParticleSet& det, double vs) {
     }
     ++hits[best];
     if (det.flags[k] & kParticleTouchesBorder) continue;
-    sc += std::pow(bd / vs, 2);
     errs.push_back(bd / vs);
     sr += std::pow((det.radius_m[k] - truth.radius_m[best]) / vs, 2);
-    ++n;
   }
   for (int h : hits) e.missed += h == 0, e.found += h > 0, e.extra += std::max(0, h - 1);
+  const std::size_t n = errs.size();
+  double sc = 0;
+  for (double x : errs) sc += x * x;
   e.centre_rms = n ? std::sqrt(sc / n) : 0;
   e.radius_rms = n ? std::sqrt(sr / n) : 0;
-  if (!errs.empty()) {
+  if (n) {
     std::sort(errs.begin(), errs.end());
     e.centre_p50 = errs[errs.size() / 2];
     e.centre_max = errs.back();

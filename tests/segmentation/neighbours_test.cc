@@ -97,9 +97,9 @@ TEST(SegmentationNeighbours, BlurredPackingIsFoundWholeAndOffSpheresAreFlagged) 
     }
     for (std::size_t t = 0; t < hits.size(); ++t) EXPECT_EQ(hits[t], 1) << "truth sphere " << t << " at SNR " << snr;
     EXPECT_LT(worst, 0.5) << "SNR " << snr;
-    // Measured RMS (unflagged, not cut by a face): 0.107 / 0.064 / 0.036 voxel at SNR 5 / 10 / 20. The
-    // issue's 0.05 at SNR 10 is not met at blur 1.5 here; the bound guards the improvement (0.224
-    // before, with the one 2.1-voxel outlier).
+    // Measured RMS (unflagged, not cut by a face): 0.097 / 0.058 / 0.036 voxel at SNR 5 / 10 / 20
+    // (worst 0.21 / 0.15 / 0.09). The 0.05 at SNR 10 is not met at blur 1.5 here; the bound
+    // guards the improvement (0.224 before, with the one 2.1-voxel outlier).
     if (snr == 10.0) {
       EXPECT_LT(std::sqrt(e2 / n), 0.08);
     }
