@@ -279,6 +279,16 @@ ViscousFactorCache::~ViscousFactorCache() = default;
 
 namespace {
 
+// The factorisation's cost in triangular-solve flops (the cost model's unit). Eigen's simplicial
+// factor has no dense supernodes: its flops cost what the solves' do.
+double FactorCost(const ViscousFactorCache::Factor& f) {
+#ifdef TOMOSINTER_HAVE_CHOLMOD
+  return f.flops / FactorSpeedup(f.flops, f.nnz);
+#else
+  return f.flops;
+#endif
+}
+
 // Factorises (R + K) into cache->factor, reusing the symbolic analysis when the pattern is unchanged;
 // starts a new cost-model cycle. Returns the flops of one CG iteration with this factor.
 double Refactorise(const Network& net, const std::vector<double>& reg_m, const std::vector<double>& reg_i,
@@ -310,7 +320,7 @@ double Refactorise(const Network& net, const std::vector<double>& reg_m, const s
   st.factor_nnz = cache->factor->nnz;
   st.factor_flops = cache->factor->flops;
   st.matrix_nnz = static_cast<double>(a.nonZeros());
-  cache->cycle_flops = cache->factor->flops;
+  cache->cycle_flops = FactorCost(*cache->factor);
   cache->cycle_solves = 0;
   return 4.0 * cache->factor->nnz + 2.0 * st.matrix_nnz + 12.0 * static_cast<double>(a.rows());
 }
@@ -343,7 +353,7 @@ int SolveStaleFactorCG(const Network& net, const std::vector<double>& reg_m, con
   }
   // Rent or buy: a stale-factor solve may spend at most one factorisation's flops before the factor
   // is rebuilt.
-  const int stale_cap = static_cast<int>(std::min<double>(max_it, std::max(1.0, std::ceil(cache->factor->flops / iteration_flops))));
+  const int stale_cap = static_cast<int>(std::min<double>(max_it, std::max(1.0, std::ceil(FactorCost(*cache->factor) / iteration_flops))));
   bool converged = false;
   int it = PreconditionedCG(apply, precondition, rhs, b_norm, tol, fresh ? max_it : stale_cap, u, residual, &converged);
   int last = it;
@@ -362,6 +372,11 @@ int SolveStaleFactorCG(const Network& net, const std::vector<double>& reg_m, con
 }
 
 }  // namespace
+
+double FactorSpeedup(double factor_flops, double factor_nnz) {
+  if (!(factor_flops > 0.0 && factor_nnz > 0.0)) return 1.0;
+  return std::clamp(std::sqrt(factor_flops / factor_nnz / 25.0), 1.0, 8.0);
+}
 
 int SolveViscousNetwork(const Network& net, const std::vector<double>& reg_m,
                         const std::vector<double>& reg_i, const std::vector<char>& fixed,

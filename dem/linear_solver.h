@@ -12,8 +12,9 @@
 // the matrix) and expanded to the 6 unknowns of each particle; else Eigen's simplicial LDL^T (AMD).
 //
 // When to refactorise is a cost model in floating-point operations (deterministic, no timings):
-// the factorisation costs F (CHOLMOD's flop count of the symbolic analysis), a CG iteration
-// C = 4 nnz(L) + 2 nnz(A) + 12 n (two triangular solves, the product, the vector updates). Over a
+// the factorisation costs F / r (F: CHOLMOD's flop count of the symbolic analysis; r: how much faster
+// its dense supernodal BLAS-3 runs than the memory-bound triangular solves, FactorSpeedup), a CG
+// iteration C = 4 nnz(L) + 2 nnz(A) + 12 n (two triangular solves, the product, the vector updates). Over a
 // cycle of m solves after a factorisation the average cost per solve is (F + sum_k it_k C) / m; its
 // minimum over m is where the marginal solve costs as much as the average (a solve's iterations grow
 // with the factor's staleness), so the factor is rebuilt before a solve when the previous solve cost
@@ -69,6 +70,15 @@ struct ViscousFactorCache {
   double last_solve_flops = 0.0;   // CG flops of the latest solve
   LinearSolverStats stats;
 };
+
+// r of the cost model: the speed of a factorisation's flops over a triangular solve's. The solves
+// stream L once per flop pair and run at memory speed; the factorisation's flops are dense updates
+// of supernodes whose width grows with the flops per stored entry w = F / nnz(L), and its speed with
+// the width. r = clamp(sqrt(w / 25), 1, 8), fitted to two measured scenes (docs/performance.md
+// "Linear solver"): the copper packing, w = 1,015, measured r = 6.4 (19.4 GFlop/s against 3.0);
+// the k = 20 inverse opal, w = 146, measured 2.4. A fixed function of the symbolic analysis, so
+// the refactorisation decisions and the trajectory stay bit-identical from run to run.
+double FactorSpeedup(double factor_flops, double factor_nnz);
 
 // Solves (R + K) X = B for every column of B with `fixed` particles held at 0: one sparse LDL^T
 // for all columns in the direct range, else CG per non-zero column warm-started from *x, with the

@@ -1,5 +1,6 @@
 #include "dem/state.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -209,8 +210,12 @@ void WriteCheckpoint(const std::string& path, const DemState& s, const std::stri
 
 DemState ReadCheckpoint(const std::string& path, std::string* digest) {
   Reader r(path);
-  for (char c : kMagic)
-    if (r.Pod<char>() != c) throw FileError(path, "not a tomosinter DEM checkpoint (bad magic)");
+  char magic[8];
+  for (char& c : magic) c = r.Pod<char>();
+  if (!std::equal(magic, magic + 7, kMagic)) throw FileError(path, "not a tomosinter DEM checkpoint (bad magic)");
+  if (magic[7] != kMagic[7])
+    throw FileError(path, std::string("DEM checkpoint format version ") + magic[7] + ", this build reads version " +
+                              kMagic[7] + " only (rerun the simulation from its scene)");
   const auto d = r.Vector<char>();
   if (digest) digest->assign(d.begin(), d.end());
   DemState s;

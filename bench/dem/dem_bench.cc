@@ -492,7 +492,7 @@ int Copper(const Args& a) {
                 a_sum / static_cast<double>(std::max<std::int64_t>(scene.contacts.size(), 1)) / r);
   }
   SimulationOptions o;
-  o.end_time_s = sched.EndTime();
+  o.end_time_s = a.D("--end", sched.EndTime());  // --end S: the schedule's first S seconds
   o.implicit_tolerance = a.D("--tol", 1e-2);
   SolverOptions(a, &o);
   o.num_frames = 11;

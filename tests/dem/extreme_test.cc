@@ -1,5 +1,6 @@
 // Stiff and extreme cases: each either gives a finite, sensible result or a clear refusal naming the
 // limit. Also checkpoints (bit-identical resume), options and coarsening volume conservation.
+#include <fstream>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -145,6 +146,22 @@ TEST(DemFeatures, CheckpointResumesBitIdentically) {
     std::remove(path.c_str());
   }
   EXPECT_THROW(Simulator::Resume("/nonexistent/ckpt.bin", Scene{}, SimulationOptions{}), InputError);
+  // Another format version, and a file that is no checkpoint: one-line errors naming the file.
+  const Scene scene = testing::CubicBlock(3, 2, 2, 5e-6, 0.06, 0.1, 0.03, 4, MaterialPreset("copper"));
+  for (const std::string head : {std::string("TSDEMCK1"), std::string("GARBAGE!")}) {
+    const std::string bad = std::string(TOMOSINTER_BINARY_DIR) + "/dem_checkpoint_bad.bin";
+    { std::ofstream(bad, std::ios::binary) << head << std::string(64, '\0'); }
+    try {
+      Simulator::Resume(bad, scene, Short("implicit", 0.02));
+      ADD_FAILURE() << head;
+    } catch (const InputError& e) {
+      const std::string msg = e.what();
+      EXPECT_NE(msg.find(bad), std::string::npos) << msg;
+      EXPECT_NE(msg.find(head == "TSDEMCK1" ? "format version 1, this build reads version 2" : "bad magic"),
+                std::string::npos) << msg;
+    }
+    std::remove(bad.c_str());
+  }
 }
 
 TEST(DemFeatures, OptionsSetCheckAndUnknownKeys) {

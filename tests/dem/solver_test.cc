@@ -156,6 +156,27 @@ TEST(DemSolver, RefactorisesByCostModelOrNewFixedSet) {
   EXPECT_LT(sys.Residual(x), 10 * kCgTolerance);
 }
 
+// The cost model's factorisation speed-up: the two measured scenes it was fitted to (flops per stored
+// entry 1,015 and 146: 6.4x and 2.4x), monotone in between, clamped to [1, 8], and 1 where the
+// analysis gave no figures.
+TEST(DemSolver, FactorSpeedupFollowsTheSupernodeWidth) {
+  EXPECT_NEAR(FactorSpeedup(1015.0 * 2.58e7, 2.58e7), 6.4, 0.05);
+  EXPECT_NEAR(FactorSpeedup(146.0 * 2.8e6, 2.8e6), 2.4, 0.05);
+  double prev = 0.0;
+  for (double w : {1.0, 10.0, 25.0, 100.0, 400.0, 1000.0, 1600.0, 1e4, 1e6}) {
+    const double r = FactorSpeedup(w * 1e6, 1e6);
+    EXPECT_GE(r, 1.0);
+    EXPECT_LE(r, 8.0);
+    EXPECT_GE(r, prev) << w;
+    prev = r;
+  }
+  EXPECT_EQ(FactorSpeedup(1e6, 1e6), 1.0);
+  EXPECT_EQ(FactorSpeedup(1e12, 1e6), 8.0);
+  EXPECT_EQ(FactorSpeedup(0.0, 1e6), 1.0);
+  EXPECT_EQ(FactorSpeedup(1e9, 0.0), 1.0);
+  EXPECT_EQ(FactorSpeedup(std::nan(""), 1e6), 1.0);
+}
+
 // Every ordering gives the direct solution to what the CG tolerance allows: |dx|/|x| <= cond(A) tol
 // with cond(A) <= 1/eps (eps = 1e-6, the pseudo-inertia that bounds the smallest eigenvalue).
 TEST(DemSolver, EveryOrderingMatchesTheDirectSolve) {
