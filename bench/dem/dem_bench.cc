@@ -468,7 +468,7 @@ int Copper(const Args& a) {
   po.sizes.kind = phantom::SizeKind::kNormal;
   po.sizes.mean_radius_m = r;
   po.sizes.sigma_radius_m = 0.05 * r;
-  po.seed = 3;
+  po.seed = static_cast<std::uint64_t>(a.D("--seed", 3));  // the packing (other trajectories: step counts vary)
   po.cylinder_height_m = n * 4.0 / 3.0 * kPi * r * r * r / (po.target_density * kPi * po.cylinder_radius_m * po.cylinder_radius_m);
   const auto t0 = std::chrono::steady_clock::now();
   const ParticleSet p = phantom::GeneratePacking(po);
