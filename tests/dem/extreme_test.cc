@@ -148,7 +148,7 @@ TEST(DemFeatures, CheckpointResumesBitIdentically) {
   EXPECT_THROW(Simulator::Resume("/nonexistent/ckpt.bin", Scene{}, SimulationOptions{}), InputError);
   // Another format version, and a file that is no checkpoint: one-line errors naming the file.
   const Scene scene = testing::CubicBlock(3, 2, 2, 5e-6, 0.06, 0.1, 0.03, 4, MaterialPreset("copper"));
-  for (const std::string head : {std::string("TSDEMCK1"), std::string("GARBAGE!")}) {
+  for (const std::string& head : {std::string("TSDEMCK1"), std::string("GARBAGE!")}) {
     const std::string bad = std::string(TOMOSINTER_BINARY_DIR) + "/dem_checkpoint_bad.bin";
     { std::ofstream(bad, std::ios::binary) << head << std::string(64, '\0'); }
     try {
