@@ -145,6 +145,7 @@ struct ViscousFactorCache::Factor {
   std::vector<char> fixed;                                   // of the analysis
   Eigen::Index n = 0;
   double nnz = 0.0, flops = 0.0;  // stored entries of L, flops of one factorisation
+  double cost = 0.0;              // one factorisation in triangular-solve flops (FactorCost)
 #ifdef TOMOSINTER_HAVE_CHOLMOD
   cholmod_common common{};
   cholmod_factor* l = nullptr;
@@ -319,8 +320,9 @@ double Refactorise(const Network& net, const std::vector<double>& reg_m, const s
   ++st.factorisations;
   st.factor_nnz = cache->factor->nnz;
   st.factor_flops = cache->factor->flops;
+  cache->factor->cost = st.factor_cost = FactorCost(*cache->factor);
   st.matrix_nnz = static_cast<double>(a.nonZeros());
-  cache->cycle_flops = FactorCost(*cache->factor);
+  cache->cycle_flops = cache->factor->cost;
   cache->cycle_solves = 0;
   return 4.0 * cache->factor->nnz + 2.0 * st.matrix_nnz + 12.0 * static_cast<double>(a.rows());
 }
@@ -353,7 +355,7 @@ int SolveStaleFactorCG(const Network& net, const std::vector<double>& reg_m, con
   }
   // Rent or buy: a stale-factor solve may spend at most one factorisation's flops before the factor
   // is rebuilt.
-  const int stale_cap = static_cast<int>(std::min<double>(max_it, std::max(1.0, std::ceil(FactorCost(*cache->factor) / iteration_flops))));
+  const int stale_cap = static_cast<int>(std::min<double>(max_it, std::max(1.0, std::ceil(cache->factor->cost / iteration_flops))));
   bool converged = false;
   int it = PreconditionedCG(apply, precondition, rhs, b_norm, tol, fresh ? max_it : stale_cap, u, residual, &converged);
   int last = it;

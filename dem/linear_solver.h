@@ -15,7 +15,7 @@
 // the factorisation costs F / r (F: CHOLMOD's flop count of the symbolic analysis; r: how much faster
 // its dense supernodal BLAS-3 runs than the memory-bound triangular solves, FactorSpeedup), a CG
 // iteration C = 4 nnz(L) + 2 nnz(A) + 12 n (two triangular solves, the product, the vector updates). Over a
-// cycle of m solves after a factorisation the average cost per solve is (F + sum_k it_k C) / m; its
+// cycle of m solves after a factorisation the average cost per solve is (F / r + sum_k it_k C) / m; its
 // minimum over m is where the marginal solve costs as much as the average (a solve's iterations grow
 // with the factor's staleness), so the factor is rebuilt before a solve when the previous solve cost
 // at least the cycle's average so far. Within a solve the stale factor is dropped once that solve's
@@ -54,6 +54,7 @@ struct LinearSolverStats {
   double precondition_s = 0.0;  // triangular solves with the factor
   double apply_s = 0.0;         // matrix-free products (R + K) x
   double factor_nnz = 0.0, factor_flops = 0.0, matrix_nnz = 0.0;  // of the latest factorisation
+  double factor_cost = 0.0;  // its cost in the model: factor_flops / FactorSpeedup (CHOLMOD), else factor_flops
 };
 
 // A sparse Cholesky factor of (R + K) from an earlier solve, used as the CG preconditioner of later

@@ -1,10 +1,10 @@
 // Stiff and extreme cases: each either gives a finite, sensible result or a clear refusal naming the
 // limit. Also checkpoints (bit-identical resume), options and coarsening volume conservation.
-#include <fstream>
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 
 #include "core/error.h"
 #include "dem/simulator.h"

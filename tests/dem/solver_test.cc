@@ -152,7 +152,9 @@ TEST(DemSolver, RefactorisesByCostModelOrNewFixedSet) {
   EXPECT_EQ(cache.stats.factorisations, factorisations + 1);  // the stale factor was given up mid-solve
   EXPECT_EQ(it, cache.stats.iterations - before);
   const double iteration_flops = 4.0 * cache.stats.factor_nnz + 2.0 * cache.stats.matrix_nnz + 12.0 * x.rows();
-  EXPECT_LE(it, std::ceil(cache.stats.factor_flops / iteration_flops) + fresh_iterations + 2);
+  EXPECT_GT(cache.stats.factor_cost, 0.0);
+  EXPECT_LE(cache.stats.factor_cost, cache.stats.factor_flops);
+  EXPECT_LE(it, std::ceil(cache.stats.factor_cost / iteration_flops) + fresh_iterations + 2);
   EXPECT_LT(sys.Residual(x), 10 * kCgTolerance);
 }
 
