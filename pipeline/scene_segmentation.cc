@@ -78,6 +78,7 @@ void ReadSegmentationOptions(OptionReader& s, SegmentationOptions* o) {
     t.Get("num_directions", &r.num_directions);
     t.Get("min_directions", &r.min_directions);
     t.Get("max_directions", &r.max_directions);
+    t.Get("max_start_directions", &r.max_start_directions);
     t.Get("interpolation", &r.interpolation);
     t.Get("iterations", &r.iterations);
     t.Get("step_vox", &r.step_vox);
@@ -155,6 +156,7 @@ std::string SegmentationOptionsToml(const SegmentationOptions& o) {
   w.Put("num_directions", r.num_directions);
   w.Put("min_directions", r.min_directions);
   w.Put("max_directions", r.max_directions);
+  w.Put("max_start_directions", r.max_start_directions);
   w.Put("interpolation", r.interpolation);
   w.Put("iterations", r.iterations);
   w.Put("step_vox", r.step_vox);

@@ -29,6 +29,37 @@ double ScaledBesselI0(double x) {
   return (1.0 + t + 4.5 * t * t + 37.5 * t * t * t) / std::sqrt(2.0 * kPi * x);
 }
 
+// Integer x range [*x0, *x1] (within [lo, hi]) of the voxel row (., y, z) that may hold points of the
+// capped cylinder {q : 0 <= (q - p0).n <= len, |q - p0 - ((q - p0).n) n| < r} (|n| = 1): the exact
+// interval widened by a voxel either side, so callers keep their exact tests and skip only voxels
+// those tests reject (a row of the cylinder's bounding box is up to ~5x longer than its chord).
+// False when the row misses the cylinder.
+bool CylinderRowSpan(const Vec3& p0, const Vec3& n, double len, double r, double y, double z, std::int64_t lo,
+                     std::int64_t hi, std::int64_t* x0, std::int64_t* x1) {
+  const double wy = y - p0.y(), wz = z - p0.z();
+  const double b = n.y() * wy + n.z() * wz;  // t = n.x X + b with X = x - p0.x
+  double a_lo = -std::numeric_limits<double>::infinity(), a_hi = std::numeric_limits<double>::infinity();
+  if (std::abs(n.x()) > 1e-12) {
+    const double e0 = -b / n.x(), e1 = (len - b) / n.x();
+    a_lo = std::min(e0, e1), a_hi = std::max(e0, e1);
+  } else if (b < -1e-6 || b > len + 1e-6) {
+    return false;
+  }
+  // rho^2 = |w|^2 - t^2 = A X^2 + B X + (wy^2 + wz^2 - b^2) < r^2.
+  const double qa = 1.0 - n.x() * n.x(), qb = -2.0 * n.x() * b, qc = wy * wy + wz * wz - b * b - r * r;
+  if (qa > 1e-9) {
+    const double disc = qb * qb - 4.0 * qa * qc;
+    if (disc < 0.0) return false;
+    const double sq = std::sqrt(disc);
+    a_lo = std::max(a_lo, (-qb - sq) / (2.0 * qa));
+    a_hi = std::min(a_hi, (-qb + sq) / (2.0 * qa));
+  }  // else: axis along x, rho constant along the row (the caller's test decides)
+  if (!(a_lo <= a_hi)) return false;
+  *x0 = std::max<double>(static_cast<double>(lo), std::floor(p0.x() + a_lo) - 1.0);
+  *x1 = std::min<double>(static_cast<double>(hi), std::ceil(p0.x() + a_hi) + 1.0);
+  return *x0 <= *x1;
+}
+
 }  // namespace
 
 NeckFilletProfile::NeckFilletProfile(double r1, double r2, double d, double a_in) : a(a_in) {
@@ -379,10 +410,16 @@ double EstimateDataSigma(const Volume<T>& v, const std::vector<SphereVox>& spher
                          double fallback) {
   const Sampler<T> sampler(v, levels, false);
   constexpr int kBins = 81;  // u in [-4, 4], step 0.1
-  std::vector<double> sum(kBins, 0.0), count(kBins, 0.0);
   const std::size_t n = std::min<std::size_t>(spheres.size(), 300);
+  // Per-sphere bins, summed in index order afterwards (thread-count independent).
+  std::vector<std::array<double, kBins>> sum_of(n), count_of(n);
+#pragma omp parallel for schedule(dynamic, 4)
   for (std::size_t k = 0; k < n; ++k) {
     const SphereVox& sp = spheres[k];
+    std::array<double, kBins>& sum = sum_of[k];
+    std::array<double, kBins>& count = count_of[k];
+    sum.fill(0.0);
+    count.fill(0.0);
     const double r_out = sp.radius_vox + 4.0;
     const Vec3 lo = (sp.centre_vox.array() - r_out).ceil(), hi = (sp.centre_vox.array() + r_out).floor();
     if ((lo.array() < 0).any() || hi.x() > v.nx() - 1 || hi.y() > v.ny() - 1 || hi.z() > v.nz() - 1) continue;
@@ -391,9 +428,25 @@ double EstimateDataSigma(const Volume<T>& v, const std::vector<SphereVox>& spher
     for (std::size_t j = 0; j < spheres.size(); ++j)
       if (j != k && (spheres[j].centre_vox - sp.centre_vox).norm() < sp.radius_vox + spheres[j].radius_vox + 8.0)
         near.push_back(j);
+    // Only the shell u in [-4.05, 4.05) falls into a bin: each row is visited from its outer edge to
+    // the inner radius and from the inner radius to the outer edge (a voxel of margin each).
+    const double r_in = std::max(0.0, sp.radius_vox - 4.1), r_sh = sp.radius_vox + 4.1;
+    const auto x_min = static_cast<std::int64_t>(lo.x()), x_max = static_cast<std::int64_t>(hi.x());
     for (std::int64_t z = static_cast<std::int64_t>(lo.z()); z <= static_cast<std::int64_t>(hi.z()); ++z)
-      for (std::int64_t y = static_cast<std::int64_t>(lo.y()); y <= static_cast<std::int64_t>(hi.y()); ++y)
-        for (std::int64_t x = static_cast<std::int64_t>(lo.x()); x <= static_cast<std::int64_t>(hi.x()); ++x) {
+      for (std::int64_t y = static_cast<std::int64_t>(lo.y()); y <= static_cast<std::int64_t>(hi.y()); ++y) {
+        const double rho2 = (y - sp.centre_vox.y()) * (y - sp.centre_vox.y()) + (z - sp.centre_vox.z()) * (z - sp.centre_vox.z());
+        if (rho2 >= r_sh * r_sh) continue;
+        const double w_out = std::sqrt(r_sh * r_sh - rho2);
+        const double w_in = rho2 < r_in * r_in ? std::sqrt(r_in * r_in - rho2) : -1.0;
+        const std::int64_t xo0 = std::max(x_min, static_cast<std::int64_t>(std::floor(sp.centre_vox.x() - w_out)) - 1);
+        const std::int64_t xo1 = std::min(x_max, static_cast<std::int64_t>(std::ceil(sp.centre_vox.x() + w_out)) + 1);
+        const std::int64_t xi0 = w_in > 1.0 ? static_cast<std::int64_t>(std::ceil(sp.centre_vox.x() - w_in)) + 1 : xo1 + 1;
+        const std::int64_t xi1 = w_in > 1.0 ? static_cast<std::int64_t>(std::floor(sp.centre_vox.x() + w_in)) - 1 : xo1;
+        for (std::int64_t x = xo0; x <= xo1; ++x) {
+          if (x >= xi0 && x <= xi1) {  // inside the inner radius: no bin
+            x = xi1;
+            continue;
+          }
           const Vec3 q(x, y, z);
           const double u = (q - sp.centre_vox).norm() - sp.radius_vox;
           const int b = static_cast<int>(std::lround((u + 4.0) * 10.0));
@@ -408,7 +461,11 @@ double EstimateDataSigma(const Volume<T>& v, const std::vector<SphereVox>& spher
           sum[b] += sampler.Voxel(x, y, z);
           count[b] += 1.0;
         }
+      }
   }
+  std::vector<double> sum(kBins, 0.0), count(kBins, 0.0);
+  for (std::size_t k = 0; k < n; ++k)
+    for (int b = 0; b < kBins; ++b) sum[b] += sum_of[k][b], count[b] += count_of[k][b];
   std::vector<double> us, fs;
   for (int b = 0; b < kBins; ++b)
     if (count[b] > 0) us.push_back(-4.0 + 0.1 * b), fs.push_back(sum[b] / count[b]);
@@ -568,19 +625,29 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
             sum += sampler.Voxel(dx, dy, dz), ++cnt;
       return sum / cnt;
     };
+    // Holes are sought only where they can mask a cylinder voxel: within the cylinder widened by
+    // their reach (radius and both ends).
+    const double hole_reach = std::sqrt(hole_reach2);
+    const std::int64_t bx_lo = static_cast<std::int64_t>(std::ceil(box_lo.x())), bx_hi = static_cast<std::int64_t>(box_hi.x());
     if (inside) {
       for (std::int64_t z = static_cast<std::int64_t>(std::ceil(box_lo.z())); z <= static_cast<std::int64_t>(box_hi.z()); ++z)
-        for (std::int64_t y = static_cast<std::int64_t>(std::ceil(box_lo.y())); y <= static_cast<std::int64_t>(box_hi.y()); ++y)
-          for (std::int64_t x = static_cast<std::int64_t>(std::ceil(box_lo.x())); x <= static_cast<std::int64_t>(box_hi.x()); ++x) {
+        for (std::int64_t y = static_cast<std::int64_t>(std::ceil(box_lo.y())); y <= static_cast<std::int64_t>(box_hi.y()); ++y) {
+          std::int64_t xa = 0, xb = -1;
+          if (!CylinderRowSpan(p0 - hole_reach * n, n, len + 2.0 * hole_reach, disc + hole_reach, y, z, bx_lo, bx_hi, &xa, &xb))
+            continue;
+          for (std::int64_t x = xa; x <= xb; ++x) {
             const Vec3 q(x, y, z);
             const double depth = std::max(a.radius_vox - (q - a.centre_vox).norm(), b.radius_vox - (q - b.centre_vox).norm());
             if (depth >= deep && sampler.Voxel(x, y, z) < 0.9 && box_mean(x, y, z) < 0.8) holes.push_back(q);
           }
+        }
     }
     if (inside) {
       for (std::int64_t z = static_cast<std::int64_t>(std::ceil(box_lo.z())); z <= static_cast<std::int64_t>(box_hi.z()); ++z)
-        for (std::int64_t y = static_cast<std::int64_t>(std::ceil(box_lo.y())); y <= static_cast<std::int64_t>(box_hi.y()); ++y)
-          for (std::int64_t x = static_cast<std::int64_t>(std::ceil(box_lo.x())); x <= static_cast<std::int64_t>(box_hi.x()); ++x) {
+        for (std::int64_t y = static_cast<std::int64_t>(std::ceil(box_lo.y())); y <= static_cast<std::int64_t>(box_hi.y()); ++y) {
+          std::int64_t xa = 0, xb = -1;
+          if (!CylinderRowSpan(p0, n, len, disc, y, z, bx_lo, bx_hi, &xa, &xb)) continue;
+          for (std::int64_t x = xa; x <= xb; ++x) {
             const Vec3 q = Vec3(x, y, z) - a.centre_vox;
             const double t = q.dot(n);
             const int k = static_cast<int>(std::floor((t - z_lo) / kBin));
@@ -607,6 +674,7 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
             tsum[k * nrings + ring] += t;
             t2sum[k * nrings + ring] += t * t;
           }
+        }
       // Fill empty rings near the axis (few voxels there) from the nearest filled ring within
       // kBorrow; else the bin's cylinder is cut inside the empty ring.
       for (int k = 0; k < nbins; ++k)

@@ -60,6 +60,8 @@ void RefineOptions::Check() const {
   CheckOption(min_directions >= 16, "segmentation.refine.min_directions", min_directions, ">= 16");
   CheckOption(max_directions >= min_directions, "segmentation.refine.max_directions", max_directions,
               ">= min_directions");
+  CheckOption(max_start_directions >= min_directions, "segmentation.refine.max_start_directions",
+              max_start_directions, ">= min_directions");
   CheckOption(interpolation == "trilinear" || interpolation == "cubic",
               "segmentation.refine.interpolation", interpolation, "trilinear or cubic");
   CheckOption(iterations >= 1 && iterations <= 10, "segmentation.refine.iterations", iterations, "1..10");

@@ -71,6 +71,9 @@ struct RefineOptions {
   int num_directions = 0;           // profiles per sphere; 0 = auto (~ surface area / 2 voxel^2)
   int min_directions = 96;          // auto: lower bound, >= 16
   int max_directions = 1000;        // auto: upper bound, >= min_directions
+  int max_start_directions = 300;   // auto with voxel_fit: upper bound, >= min_directions (the
+                                    // profiles then only start the voxel fit, which measures the
+                                    // sphere from its shell's voxels; docs/segmentation.md)
   std::string interpolation = "trilinear";  // trilinear | cubic (Catmull-Rom)
   int iterations = 2;               // re-centred profile passes, 1..10 (+1 pass to estimate blur)
   double step_vox = 0.25;           // sample spacing along a profile, 0.05..1

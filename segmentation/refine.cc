@@ -161,7 +161,9 @@ PassSetup MakeSetup(const RefineOptions& o, bool first, double sigma_e, bool sig
 int AutoDirections(const RefineOptions& o, double radius) {
   if (o.num_directions > 0) return o.num_directions;
   const int n = static_cast<int>(std::lround(2.0 * kPi * radius * radius));
-  return std::clamp(n, o.min_directions, o.max_directions);
+  // With the voxel fit the profile fits only start it: a few hundred profiles place the start within
+  // a few 0.01 voxel, and the voxel fit measures the sphere from every voxel of its shell.
+  return std::clamp(n, o.min_directions, o.voxel_fit ? std::min(o.max_directions, o.max_start_directions) : o.max_directions);
 }
 
 using refine_detail::Neighbour;

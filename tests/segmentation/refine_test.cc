@@ -118,5 +118,33 @@ TEST(SegmentationRefine, VoxelFitErrorMatchesCovariance) {
   EXPECT_LT(e_voxel, e_profile);
 }
 
+// Auto profile count: 2 pi R^2 within [min_directions, max_directions]; with the voxel fit, which
+// measures the sphere from its shell, the profiles only start it and stop at max_start_directions.
+// The two modes agree on the sphere: the start's cap does not move the voxel fit's result.
+TEST(SegmentationRefine, AutoDirectionsCapWithTheVoxelFit) {
+  const Vec3 c(24.3, 23.8, 24.1);
+  const double r = 15.0;  // 2 pi R^2 = 1414
+  const VolumeF32 v = RenderSpheres({48, 48, 48}, {{c, r}}, 1.0, 20.0, 100, 200, 9);
+  GreyLevels g{100, 200, 150, 0, 0, "manual"};
+  const std::vector<Candidate> cand{{c.array().round().matrix(), r - 0.7}};
+  RefineOptions o;
+  const auto capped = RefineSpheres(v, cand, g, o, nullptr, nullptr);
+  ASSERT_TRUE(capped[0].valid);
+  EXPECT_EQ(capped[0].num_directions, o.max_start_directions);
+  o.max_start_directions = o.max_directions;
+  const auto full = RefineSpheres(v, cand, g, o, nullptr, nullptr);
+  ASSERT_TRUE(full[0].valid);
+  EXPECT_EQ(full[0].num_directions, o.max_directions);
+  EXPECT_LT((capped[0].centre_vox - full[0].centre_vox).norm(), 0.02);
+  EXPECT_LT(std::abs(capped[0].radius_vox - full[0].radius_vox), 0.01);
+  o.voxel_fit = false;  // the profile fit is the measurement: max_directions
+  o.max_start_directions = 100;
+  const auto profile = RefineSpheres(v, cand, g, o, nullptr, nullptr);
+  ASSERT_TRUE(profile[0].valid);
+  EXPECT_EQ(profile[0].num_directions, o.max_directions);
+  o.max_start_directions = o.min_directions - 1;
+  EXPECT_THROW(o.Check(), OptionError);
+}
+
 }  // namespace
 }  // namespace tomosinter
