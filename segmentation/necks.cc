@@ -432,6 +432,7 @@ double EstimateDataSigma(const Volume<T>& v, const std::vector<SphereVox>& spher
     // the inner radius and from the inner radius to the outer edge (a voxel of margin each).
     const double r_in = std::max(0.0, sp.radius_vox - 4.1), r_sh = sp.radius_vox + 4.1;
     const auto x_min = static_cast<std::int64_t>(lo.x()), x_max = static_cast<std::int64_t>(hi.x());
+    std::vector<std::size_t> row_near;  // the neighbours whose skip zone reaches this row
     for (std::int64_t z = static_cast<std::int64_t>(lo.z()); z <= static_cast<std::int64_t>(hi.z()); ++z)
       for (std::int64_t y = static_cast<std::int64_t>(lo.y()); y <= static_cast<std::int64_t>(hi.y()); ++y) {
         const double rho2 = (y - sp.centre_vox.y()) * (y - sp.centre_vox.y()) + (z - sp.centre_vox.z()) * (z - sp.centre_vox.z());
@@ -442,6 +443,12 @@ double EstimateDataSigma(const Volume<T>& v, const std::vector<SphereVox>& spher
         const std::int64_t xo1 = std::min(x_max, static_cast<std::int64_t>(std::ceil(sp.centre_vox.x() + w_out)) + 1);
         const std::int64_t xi0 = w_in > 1.0 ? static_cast<std::int64_t>(std::ceil(sp.centre_vox.x() - w_in)) + 1 : xo1 + 1;
         const std::int64_t xi1 = w_in > 1.0 ? static_cast<std::int64_t>(std::floor(sp.centre_vox.x() + w_in)) - 1 : xo1;
+        row_near.clear();
+        for (std::size_t j : near) {
+          const Vec3& cj = spheres[j].centre_vox;
+          const double rj = spheres[j].radius_vox + 4.0 + 1e-9;
+          if ((y - cj.y()) * (y - cj.y()) + (z - cj.z()) * (z - cj.z()) < rj * rj) row_near.push_back(j);
+        }
         for (std::int64_t x = xo0; x <= xo1; ++x) {
           if (x >= xi0 && x <= xi1) {  // inside the inner radius: no bin
             x = xi1;
@@ -452,7 +459,7 @@ double EstimateDataSigma(const Volume<T>& v, const std::vector<SphereVox>& spher
           const int b = static_cast<int>(std::lround((u + 4.0) * 10.0));
           if (b < 0 || b >= kBins) continue;
           bool skip = false;
-          for (std::size_t j : near)
+          for (std::size_t j : row_near)
             if ((q - spheres[j].centre_vox).norm() < spheres[j].radius_vox + 4.0) {
               skip = true;
               break;

@@ -458,7 +458,14 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   Vec3 origin = *centre;
   double r_shell = *radius;
   std::vector<ShellVoxel> vox;
-  std::size_t sub = 1;
+  // The regular subset vox[0], vox[k], vox[2k], ... (k = size / kSubset), copied contiguously: strided
+  // reads of a 1 MB shell missed the cache on every voxel and cost more than the full-shell passes.
+  std::vector<ShellVoxel> subset;
+  auto take_subset = [&] {
+    const std::size_t k = std::max<std::size_t>(1, vox.size() / kSubset);
+    subset.clear();
+    for (std::size_t i = 0; i < vox.size(); i += k) subset.push_back(vox[i]);
+  };
   // Table range: the shell's t range plus the moves the acceptance test below allows.
   const double t_lo = -band - 2.5, t_hi = band + 2.5;
   BallTable table;
@@ -484,12 +491,12 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   for (int shell = 0;; ++shell) {
     vox = CollectShell(v, smp, nb, nb_balls, origin, r_shell, band, s_max, model, &zone_of, &zone_s);
     if (vox.size() < 200) return false;
-    sub = std::max<std::size_t>(1, vox.size() / kSubset);
+    take_subset();
     bool drifted = false;
     for (int it = 0; it < kSubsetIterations; ++it) {
       table.Build(p(3), p(6), t_lo, t_hi);
-      const double scale = it < 2 ? 0.0 : ResidualScale(vox, sub, p, table, buf);
-      const double moved = step(Accumulate(vox, sub, p, table, scale, false));
+      const double scale = it < 2 ? 0.0 : ResidualScale(subset, 1, p, table, buf);
+      const double moved = step(Accumulate(subset, 1, p, table, scale, false));
       if (moved < 0) return false;
       if (std::abs(p(3) - r_shell) > 2.0 || p.head<3>().norm() > 2.0) {
         drifted = true;
@@ -520,12 +527,12 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
       if (!drop[i]) vox.push_back(all[i]);
     if (vox.size() < 200) return false;
     if (vox.size() == all.size()) break;
-    sub = std::max<std::size_t>(1, vox.size() / kSubset);
+    take_subset();
     const Vec4 start = p.head<4>();
-    const double scale = ResidualScale(vox, sub, p, table, buf);
+    const double scale = ResidualScale(subset, 1, p, table, buf);
     for (int it = 0; it < kMaskedIterations; ++it) {
       if (it > 0) table.Build(p(3), p(6), t_lo, t_hi);
-      const double moved = step(Accumulate(vox, sub, p, table, scale, false));
+      const double moved = step(Accumulate(subset, 1, p, table, scale, false));
       if (moved < 0 || std::abs(p(3) - r_shell) > 2.0 || p.head<3>().norm() > 2.0) return false;
       if (moved < 1e-2) break;
     }
@@ -534,7 +541,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   // Newton steps on the whole shell with the scale fixed (one objective, quadratic convergence: two
   // passes from the subset's optimum); an IRLS step where the Tukey curvature is not positive definite.
   table.Build(p(3), p(6), t_lo, t_hi);
-  const double scale = ResidualScale(vox, sub, p, table, buf);
+  const double scale = ResidualScale(subset, 1, p, table, buf);
   NormalEq ne;
   double prev = 0.0;
   for (int it = 0; it < kFullIterations; ++it) {
