@@ -13,7 +13,7 @@
 // noise variances (EstimateNoise), with the pair's position along the link and its centre distance
 // free (the fitted spheres' errors): separated (gap g >= 0) and connected (waist a > 0, or
 // overlapping spheres); CompareNeckAndGap. A pair is connected when 2 ln B >= 6 (strong evidence);
-// a confirmed neck (kContactNeck) also needs a >= min_neck_radius_vox and a link solid fraction above
+// a confirmed neck (kContactNeck) also needs a >= min_neck_radius_vox (0.5) and a link solid fraction above
 // solid_fraction_min. Connected pairs below those, pairs whose fitted gap is below
 // ambiguous_gap_vox, and pairs where the connected model is favoured without strong evidence are
 // kContactAmbiguous; the rest are dropped. Where the cylinder leaves the volume the neck is not

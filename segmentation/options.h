@@ -102,8 +102,10 @@ struct RefineOptions {
 struct ContactOptions {
   double search_gap_vox = 2.0;       // pairs with a surface gap below this are examined, >= 0.5
   double ambiguous_gap_vox = 0.5;    // no neck and gap below this: flagged kContactAmbiguous
-  double min_neck_radius_vox = 1.5;  // a measured neck below this is not a confirmed neck (issue 4
-                                     // counts necks from 1.5 voxels; smaller ones are ambiguous)
+  double min_neck_radius_vox = 0.5;  // a connected pair whose measured waist is below this is not a
+                                     // confirmed neck (ambiguous). Not the 1.5 voxels from which issue 4
+                                     // judges recall: small waists read +-0.5 voxel, and a cut there lost
+                                     // a third to half of the necks of 1.5-2 voxels (docs/segmentation.md)
   double solid_fraction_min = 0.5;   // solid fraction along the link that confirms a bridge, 0..1
   void Check() const;
 };
