@@ -287,11 +287,14 @@ LinkModelComparison CompareNeckAndGap(double r_i, double r_j, double distance, d
                                       const std::vector<double>& offsets, const std::vector<double>& areas,
                                       const std::vector<double>& variances,
                                       const std::vector<const std::vector<double>*>& tables, double dr,
-                                      double bin, const std::vector<double>* axial_var) {
+                                      double bin, const std::vector<double>* axial_var, double distance_sigma) {
   LinkModelComparison out;
   const LinkAreaModel model(r_i, r_j, distance, sigma, offsets, tables, dr, bin, axial_var);
   std::vector<double> w(areas.size());
   for (std::size_t p = 0; p < w.size(); ++p) w[p] = 1.0 / std::max(variances[p], 1e-12);
+  // The fitted spheres' own gap as a measurement: a change e of the centre distance costs (e / sd)^2.
+  const double inv_sd2 = distance_sigma > 0.0 ? 1.0 / (distance_sigma * distance_sigma) : 0.0;
+  auto chi2 = [&](double a, double u, double e) { return model.Chi2(a, u, e, areas, w) + e * e * inv_sd2; };
   const int n = static_cast<int>(areas.size());
   out.num_bins = n;
   const double gap = distance - r_i - r_j;
@@ -302,7 +305,7 @@ LinkModelComparison CompareNeckAndGap(double r_i, double r_j, double distance, d
   {
     const double e_lo = std::max(-gap, -kShift), e_hi = e_lo + 2.0 * kShift;
     double u = 0.0, e = std::clamp(0.0, e_lo, e_hi);
-    auto cost = [&](double uu, double ee) { return model.Chi2(0.0, uu, ee, areas, w); };
+    auto cost = [&](double uu, double ee) { return chi2(0.0, uu, ee); };
     // Start from the best of a few gaps (the cost is not convex over a wide range of e).
     double best = cost(u, e);
     for (int k = 0; k <= 8; ++k) {
@@ -319,14 +322,14 @@ LinkModelComparison CompareNeckAndGap(double r_i, double r_j, double distance, d
   const double amax = model.MaxWaist(disc);
   auto connected = [&](double u, double e, double* a_out, double* e_out) {
     double c = 0.0;
-    double a = ScanWaist([&](double x) { return model.Chi2(x, u, e, areas, w); }, amax, &c);
+    double a = ScanWaist([&](double x) { return chi2(x, u, e); }, amax, &c);
     for (int round = 0; round < 2; ++round) {
-      c = FitNuisance([&](double uu, double ee) { return model.Chi2(a, uu, ee, areas, w); }, &u, &e, -kShift,
+      c = FitNuisance([&](double uu, double ee) { return chi2(a, uu, ee); }, &u, &e, -kShift,
                       kShift, -kShift, kShift);
       const double span = round == 0 ? 1.0 : 0.3;
       double ca = 0.0;
       const double lo = std::max(0.0, a - span), hi = std::min(amax, a + span);
-      const double a2 = GoldenMin([&](double x) { return model.Chi2(x, u, e, areas, w); }, lo, hi, 16, &ca);
+      const double a2 = GoldenMin([&](double x) { return chi2(x, u, e); }, lo, hi, 16, &ca);
       if (ca < c) a = a2, c = ca;
     }
     *a_out = a, *e_out = e;
@@ -750,8 +753,13 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
                                    static_cast<int>(std::ceil(2.5 / kRing)), nrings);
       Bins near;
       const Bins* use = rings < nrings && gather(rings, &near) ? &near : &all;
+      // The spheres' gap error: centre_sigma is per axis, so each centre adds it once along the link.
+      const double fit2 = a.centre_sigma_vox * a.centre_sigma_vox + b.centre_sigma_vox * b.centre_sigma_vox +
+                          a.radius_sigma_vox * a.radius_sigma_vox + b.radius_sigma_vox * b.radius_sigma_vox;
+      const double gap_sigma = o.gap_sigma_floor_vox >= 0.0 && fit2 > 0.0
+                                   ? std::max(std::sqrt(fit2), o.gap_sigma_floor_vox) : 0.0;
       cmp = CompareNeckAndGap(a.radius_vox, b.radius_vox, d, s, use->disc_max, use->offsets, use->areas,
-                              use->variances, use->tabs, kTableStep, kBin, &use->axial_var);
+                              use->variances, use->tabs, kTableStep, kBin, &use->axial_var, gap_sigma);
       pc.gap_fit_vox = cmp.gap_vox;
       pc.evidence = cmp.evidence;
       pc.neck_radius_vox = cmp.neck_radius_vox;

@@ -34,6 +34,8 @@ namespace tomosinter {
 struct SphereVox {
   Vec3 centre_vox = Vec3::Zero();
   double radius_vox = 0.0;
+  double centre_sigma_vox = 0.0;  // 1-sigma fit uncertainties (0 = unknown: true spheres, tests)
+  double radius_sigma_vox = 0.0;
 };
 
 struct PairContact {
@@ -78,7 +80,9 @@ double FitNeckRadius(double r_i, double r_j, double distance, double sigma_vox, 
 // Model comparison on the link (see MeasureContacts): the separated model (two spheres, surface gap
 // g >= 0) and the connected one (fillet of waist a, or overlapping spheres), both with the pair's
 // position along the link and centre distance free (the fitted spheres' errors, up to 1 voxel),
-// fitted to the bins' areas with weights 1 / variances. evidence = 2 ln B (BIC: the chi-square
+// fitted to the bins' areas with weights 1 / variances. distance_sigma > 0: the fitted spheres'
+// surface gap is a measurement too, with that 1-sigma error, and a change e of the centre distance
+// costs (e / distance_sigma)^2 in both models (0: no such term, e free within +-1 voxel). evidence = 2 ln B (BIC: the chi-square
 // difference, scaled by the connected fit's reduced chi-square when above 1, less ln(bins) for the
 // waist); > 0 favours the connected model.
 struct LinkModelComparison {
@@ -93,7 +97,7 @@ LinkModelComparison CompareNeckAndGap(double r_i, double r_j, double distance, d
                                       const std::vector<double>& plane_offsets, const std::vector<double>& areas,
                                       const std::vector<double>& variances,
                                       const std::vector<const std::vector<double>*>& tables, double dr, double bin,
-                                      const std::vector<double>* axial_var = nullptr);
+                                      const std::vector<double>* axial_var = nullptr, double distance_sigma = 0.0);
 
 // Noise of the voxel data (solid-fraction units) in the solid and in the pore: robust (MAD) scale of
 // voxels 3 sigma + 1 to 3 sigma + 3 inside and outside the fitted surfaces of up to 300 spheres, away

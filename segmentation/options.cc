@@ -90,6 +90,8 @@ void ContactOptions::Check() const {
               "segmentation.contacts.ambiguous_gap_vox", ambiguous_gap_vox, "0..search_gap_vox");
   CheckOption(min_neck_radius_vox >= 0.0, "segmentation.contacts.min_neck_radius_vox",
               min_neck_radius_vox, ">= 0");
+  CheckOption(gap_sigma_floor_vox <= 1.0, "segmentation.contacts.gap_sigma_floor_vox", gap_sigma_floor_vox,
+              "<= 1 (negative = not used)");
   CheckOption(solid_fraction_min > 0.0 && solid_fraction_min < 1.0,
               "segmentation.contacts.solid_fraction_min", solid_fraction_min, "0 < f < 1");
 }

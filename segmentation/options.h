@@ -107,6 +107,9 @@ struct ContactOptions {
                                      // judges recall: small waists read +-0.5 voxel, and a cut there lost
                                      // a third to half of the necks of 1.5-2 voxels (docs/segmentation.md)
   double solid_fraction_min = 0.5;   // solid fraction along the link that confirms a bridge, 0..1
+  double gap_sigma_floor_vox = 0.05;  // the fitted spheres' surface gap enters the neck/gap comparison
+                                      // with its fit error, floored at this (model errors near necks);
+                                      // < 0: not used (centre distance free within +-1 voxel), <= 1
   void Check() const;
 };
 

@@ -239,7 +239,7 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
   std::vector<const RefinedSphere*> kept;
   for (const auto& r : refined) {
     if (!r.valid) continue;
-    spheres.push_back({r.centre_vox, r.radius_vox});
+    spheres.push_back({r.centre_vox, r.radius_vox, r.centre_sigma_vox, r.radius_sigma_vox});
     kept.push_back(&r);
   }
   if (progress && !progress({"segment", 0.7, "spheres refined"})) return stop("refinement");

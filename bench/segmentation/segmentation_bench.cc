@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <map>
 #include <string>
 
 #include <omp.h>
@@ -64,6 +65,41 @@ Errors Compare(const ParticleSet& truth, const ParticleSet& det, double vs) {
     e.centre_max = errs.back();
   }
   return e;
+}
+
+// Confirmed necks against the truth: the truth's necks of a >= 1.5 voxel found as confirmed necks
+// (kContactNeck), and confirmed necks between spheres the truth does not join. Detected spheres are
+// matched to the nearest true one within half its radius.
+struct NeckScore {
+  int truth = 0, found = 0, confirmed = 0, false_necks = 0;
+};
+NeckScore ScoreNecks(const ParticleSet& truth, const ContactSet& truth_contacts, const ParticleSet& det,
+                     const ContactSet& det_contacts, double vs) {
+  NeckScore s;
+  std::vector<std::int64_t> to_truth(det.size(), -1);
+  for (std::int64_t k = 0; k < det.size(); ++k) {
+    double bd = 1e30;
+    for (std::int64_t t = 0; t < truth.size(); ++t) {
+      const double d = (det.position_m[k] - truth.position_m[t]).norm();
+      if (d < bd && d < 0.5 * truth.radius_m[t]) bd = d, to_truth[k] = t;
+    }
+  }
+  auto key = [](std::int64_t a, std::int64_t b) { return std::min(a, b) * 1000003 + std::max(a, b); };
+  std::map<std::int64_t, double> neck_of;  // truth pair -> neck radius (vox)
+  for (std::int64_t c = 0; c < truth_contacts.size(); ++c)
+    if (truth_contacts.flags[c] & kContactNeck)
+      neck_of[key(truth.IndexOf(truth_contacts.i[c]), truth.IndexOf(truth_contacts.j[c]))] =
+          truth_contacts.neck_radius_m[c] / vs;
+  for (const auto& [k, a] : neck_of) s.truth += a >= 1.5;
+  for (std::int64_t c = 0; c < det_contacts.size(); ++c) {
+    if (!(det_contacts.flags[c] & kContactNeck)) continue;
+    ++s.confirmed;
+    const std::int64_t ti = to_truth[det.IndexOf(det_contacts.i[c])], tj = to_truth[det.IndexOf(det_contacts.j[c])];
+    const auto it = ti >= 0 && tj >= 0 ? neck_of.find(key(ti, tj)) : neck_of.end();
+    if (it == neck_of.end()) ++s.false_necks;
+    else s.found += it->second >= 1.5;
+  }
+  return s;
 }
 
 // Peak resident memory (VmHWM) in MiB; ResetPeak() restarts the high-water mark (Linux).
@@ -168,9 +204,11 @@ void IndependentCases(bool model_neighbours, const std::string& only) {
         const VolumeF32 v = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, scene.render);
         const auto res = SegmentScan(v, o);
         const Errors e = Compare(scene.particles, res.scan.particles, 1e-6);
-        std::printf("  %-12s blur %.1f snr %4.0f: %d/%d extra %d  centre %.4f (median %.4f, max %.3f)  radius %.4f  refine %.2f s CPU\n",
+        const NeckScore ns = ScoreNecks(scene.particles, scene.contacts, res.scan.particles, res.scan.contacts, 1e-6);
+        std::printf("  %-12s blur %.1f snr %4.0f: %d/%d extra %d  centre %.4f (median %.4f, max %.3f)  radius %.4f  refine %.2f s CPU"
+                    "  necks a>=1.5: %d/%d found, %d false of %d confirmed\n",
                     c.name, blur, snr, e.found, e.truth, e.extra, e.centre_rms, e.centre_p50, e.centre_max, e.radius_rms,
-                    res.summary.cpu_s.at("refine"));
+                    res.summary.cpu_s.at("refine"), ns.found, ns.truth, ns.false_necks, ns.confirmed);
         std::fflush(stdout);
       }
 }

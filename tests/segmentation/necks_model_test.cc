@@ -101,6 +101,47 @@ TEST(SegmentationNeckModel, GapOfAFifthVoxelIsNeverANeck) {
   }
 }
 
+// With the fitted spheres' errors known (SphereVox sigmas, as the segmentation passes them), their
+// surface gap is evidence too: a Coble neck of 1.5 voxels (overlap 0.1 voxel) gains evidence over
+// the link-only comparison, and a gap of a fifth of a voxel, even read 0.15 voxel too narrow by the
+// spheres, is still never a neck.
+TEST(SegmentationNeckModel, SphereGapErrorSharpensTheSmallestNecks) {
+  auto with_sigmas = [](std::vector<SphereVox> s, double sc) {
+    for (auto& x : s) x.centre_sigma_vox = sc, x.radius_sigma_vox = 0.5 * sc;
+    return s;
+  };
+  ContactOptions off, tight;
+  off.gap_sigma_floor_vox = -1.0;
+  tight.gap_sigma_floor_vox = 0.0;  // the fit errors alone
+  const Pair neck = MakePair(11.0, 0.0, 1.5);
+  int confirmed = 0;
+  for (unsigned seed = 1; seed <= 3; ++seed) {
+    const VolumeF32 v = Render(neck, seed);
+    const auto on = MeasureContacts(v, with_sigmas(neck.spheres, 0.02), kLevels, kSigma, ContactOptions{});
+    ASSERT_NE(Find(on), nullptr);
+    confirmed += (Find(on)->flags & kContactNeck) != 0;
+    // Spheres known to 0.005 voxel: moving them 0.1 voxel apart costs the separated model ~150.
+    const auto sharp = MeasureContacts(v, with_sigmas(neck.spheres, 0.005), kLevels, kSigma, tight);
+    const auto link_only = MeasureContacts(v, with_sigmas(neck.spheres, 0.005), kLevels, kSigma, off);
+    ASSERT_TRUE(Find(sharp) != nullptr && Find(link_only) != nullptr);
+    EXPECT_GT(Find(sharp)->evidence, Find(link_only)->evidence + 20.0) << "seed " << seed;
+  }
+  EXPECT_EQ(confirmed, 3);
+  const Pair gap = MakePair(11.0, 0.2, 0.0);
+  for (unsigned seed = 1; seed <= 3; ++seed) {
+    const VolumeF32 v = Render(gap, seed);
+    for (const double shift : {0.0, -0.15}) {
+      const auto pcs = MeasureContacts(v, with_sigmas(Shifted(gap, shift), 0.02), kLevels, kSigma, ContactOptions{});
+      const PairContact* pc = Find(pcs);
+      if (!pc) continue;
+      EXPECT_FALSE(pc->flags & kContactNeck) << "seed " << seed << " shift " << shift << " ev " << pc->evidence;
+    }
+  }
+  ContactOptions bad;
+  bad.gap_sigma_floor_vox = 1.5;
+  EXPECT_THROW(bad.Check(), OptionError);
+}
+
 TEST(SegmentationNeckModel, NoiseEstimateMatchesTheRenderedSnr) {
   // Rendered noise: Gaussian sigma = contrast / SNR = 0.1 in solid-fraction units (scene.h, SNR 10).
   const Pair p = MakePair(11.0, 1.5, 0.0);
