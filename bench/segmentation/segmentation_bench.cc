@@ -72,6 +72,9 @@ Errors Compare(const ParticleSet& truth, const ParticleSet& det, double vs) {
 // matched to the nearest true one within half its radius.
 struct NeckScore {
   int truth = 0, found = 0, confirmed = 0, false_necks = 0;
+  int missed_border = 0;     // missed, at a sphere flagged as touching the volume's faces
+  int missed_ambiguous = 0;  // missed elsewhere, flagged ambiguous
+  int missed_bridges = 0;    // of those, necks whose spheres do not overlap in the truth (a fillet across a gap)
 };
 NeckScore ScoreNecks(const ParticleSet& truth, const ContactSet& truth_contacts, const ParticleSet& det,
                      const ContactSet& det_contacts, double vs) {
@@ -85,12 +88,31 @@ NeckScore ScoreNecks(const ParticleSet& truth, const ContactSet& truth_contacts,
     }
   }
   auto key = [](std::int64_t a, std::int64_t b) { return std::min(a, b) * 1000003 + std::max(a, b); };
-  std::map<std::int64_t, double> neck_of;  // truth pair -> neck radius (vox)
+  std::map<std::int64_t, double> neck_of, overlap_of;  // truth pair -> neck radius, overlap (vox)
   for (std::int64_t c = 0; c < truth_contacts.size(); ++c)
-    if (truth_contacts.flags[c] & kContactNeck)
-      neck_of[key(truth.IndexOf(truth_contacts.i[c]), truth.IndexOf(truth_contacts.j[c]))] =
-          truth_contacts.neck_radius_m[c] / vs;
+    if (truth_contacts.flags[c] & kContactNeck) {
+      const std::int64_t k = key(truth.IndexOf(truth_contacts.i[c]), truth.IndexOf(truth_contacts.j[c]));
+      neck_of[k] = truth_contacts.neck_radius_m[c] / vs;
+      overlap_of[k] = truth_contacts.overlap_m[c] / vs;
+    }
   for (const auto& [k, a] : neck_of) s.truth += a >= 1.5;
+  std::map<std::int64_t, std::uint32_t> flags_of;  // truth pair -> detected contact's flags
+  for (std::int64_t c = 0; c < det_contacts.size(); ++c) {
+    const std::int64_t di = det.IndexOf(det_contacts.i[c]), dj = det.IndexOf(det_contacts.j[c]);
+    if (to_truth[di] >= 0 && to_truth[dj] >= 0) flags_of[key(to_truth[di], to_truth[dj])] = det_contacts.flags[c];
+  }
+  std::vector<std::uint32_t> truth_flags(truth.size(), 0);  // particle flags of the matched detection
+  for (std::int64_t k = 0; k < det.size(); ++k)
+    if (to_truth[k] >= 0) truth_flags[to_truth[k]] |= det.flags[k];
+  for (const auto& [k, a] : neck_of) {
+    if (a < 1.5) continue;
+    const auto f = flags_of.find(k);
+    if (f != flags_of.end() && (f->second & kContactNeck)) continue;
+    const std::int64_t ti = k / 1000003, tj = k % 1000003;
+    if ((truth_flags[ti] | truth_flags[tj]) & kParticleTouchesBorder) ++s.missed_border;
+    else if (f != flags_of.end() && (f->second & kContactAmbiguous))
+      ++s.missed_ambiguous, s.missed_bridges += overlap_of[k] <= 0.0;
+  }
   for (std::int64_t c = 0; c < det_contacts.size(); ++c) {
     if (!(det_contacts.flags[c] & kContactNeck)) continue;
     ++s.confirmed;
@@ -206,9 +228,10 @@ void IndependentCases(bool model_neighbours, const std::string& only) {
         const Errors e = Compare(scene.particles, res.scan.particles, 1e-6);
         const NeckScore ns = ScoreNecks(scene.particles, scene.contacts, res.scan.particles, res.scan.contacts, 1e-6);
         std::printf("  %-12s blur %.1f snr %4.0f: %d/%d extra %d  centre %.4f (median %.4f, max %.3f)  radius %.4f  refine %.2f s CPU"
-                    "  necks a>=1.5: %d/%d found, %d false of %d confirmed\n",
+                    "  necks a>=1.5: %d/%d found (missed: %d at the faces, %d ambiguous of which %d bridge a gap), %d false of %d confirmed\n",
                     c.name, blur, snr, e.found, e.truth, e.extra, e.centre_rms, e.centre_p50, e.centre_max, e.radius_rms,
-                    res.summary.cpu_s.at("refine"), ns.found, ns.truth, ns.false_necks, ns.confirmed);
+                    res.summary.cpu_s.at("refine"), ns.found, ns.truth, ns.missed_border, ns.missed_ambiguous, ns.missed_bridges,
+                    ns.false_necks, ns.confirmed);
         std::fflush(stdout);
       }
 }
