@@ -60,6 +60,38 @@ bool CylinderRowSpan(const Vec3& p0, const Vec3& n, double len, double r, double
   return *x0 <= *x1;
 }
 
+// A ring read from less than this share of its circumference (the rest outside the volume) ends
+// its bin's cylinder: the ring mean of a small arc is noisy and leans on the axisymmetry.
+constexpr double kMinRingCoverage = 0.25;
+
+// Cuts each axial bin's cylinder (keep[k] rings of width `ring` about the link c + t n, bin k
+// centred at t = z_lo + (k + 0.5) bin) at its first ring whose mid-radius circle lies less than
+// kMinRingCoverage inside the volume's voxel extent [-0.5, ext + 0.5] per axis.
+void CutRingsAtTheFaces(const Vec3& c, const Vec3& n, double z_lo, double bin, double ring,
+                        const std::array<double, 3>& ext, std::vector<int>* keep) {
+  const Vec3 helper = std::abs(n.x()) < 0.9 ? Vec3::UnitX() : Vec3::UnitY();
+  const Vec3 u = n.cross(helper).normalized(), w = n.cross(u);
+  constexpr int kAngles = 64;
+  for (std::size_t k = 0; k < keep->size(); ++k) {
+    const Vec3 centre = c + (z_lo + (static_cast<double>(k) + 0.5) * bin) * n;
+    for (int r = 0; r < (*keep)[k]; ++r) {
+      const double rm = (r + 0.5) * ring;
+      int in = 0;
+      for (int m = 0; m < kAngles; ++m) {
+        const double phi = 2.0 * kPi * (m + 0.5) / kAngles;
+        const Vec3 q = centre + rm * (std::cos(phi) * u + std::sin(phi) * w);
+        bool ok = true;
+        for (int ax = 0; ax < 3 && ok; ++ax) ok = q[ax] >= -0.5 && q[ax] <= ext[ax] + 0.5;
+        in += ok ? 1 : 0;
+      }
+      if (in < kMinRingCoverage * kAngles) {
+        (*keep)[k] = r;
+        break;
+      }
+    }
+  }
+}
+
 }  // namespace
 
 NeckFilletProfile::NeckFilletProfile(double r1, double r2, double d, double a_in) : a(a_in) {
@@ -577,7 +609,8 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
     const int nbins = static_cast<int>(std::ceil(2.0 * half_len / kBin));
     const double z_lo = x_plane - 0.5 * nbins * kBin;
     const Vec3 p0 = a.centre_vox + z_lo * n, p1 = a.centre_vox + (z_lo + nbins * kBin) * n;
-    // Cylinder radius 0.75 min(R), reduced to stay inside the volume (>= 2.5 voxels, else unmeasured).
+    // Cylinder radius 0.75 min(R). Near a face the rings are read from their part inside the volume
+    // (the pair's solid is axisymmetric about the link); the link's bins must lie inside it.
     double face = std::numeric_limits<double>::infinity();
     const std::array<double, 3> ext{static_cast<double>(v.nx() - 1), static_cast<double>(v.ny() - 1),
                                     static_cast<double>(v.nz() - 1)};
@@ -610,29 +643,41 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
           }
     }
     constexpr double kRing = 0.5, kBorrow = 1.0;
-    const double disc = std::floor(std::min(0.75 * std::min(a.radius_vox, b.radius_vox), face) / kRing) * kRing;
-    if (disc < 2.5) inside = false;
+    const double disc = std::floor(0.75 * std::min(a.radius_vox, b.radius_vox) / kRing) * kRing;
+    if (disc < 2.5 || face < 0.0) inside = false;
     const int nrings = std::max(1, static_cast<int>(std::lround(disc / kRing)));
     std::vector<double> fsum(nbins * nrings, 0.0), fcount(nbins * nrings, 0.0);
     std::vector<double> tsum(nbins * nrings, 0.0), t2sum(nbins * nrings, 0.0);  // voxel positions
     std::vector<int> keep(nbins, nrings);
+    if (inside && disc > face) CutRingsAtTheFaces(a.centre_vox, n, z_lo, kBin, kRing, ext, &keep);
     const Vec3 box_lo = (p0.cwiseMin(p1).array() - disc).max(0.0),
                box_hi = (p0.cwiseMax(p1).array() + disc).min(Eigen::Array3d(ext[0], ext[1], ext[2]));
-    // Marker holes (and other pores) inside the pair's spheres: voxels sigma + 1.5 below a fitted
-    // surface (the model reads >= 0.98 there, 3x3x3 means) whose 3x3x3 mean reads below 0.8 (4
-    // noise sigmas of the mean even at SNR 5). The model has no holes, so voxels within 2 sigma + 0.5
-    // of one are left out (the blur of a hole reaches ~2 % of the contrast there; a wider mask cut the
-    // bins near the plane): a hole in a cap read as missing solid and hid small necks (2 holes per
-    // sphere in the bundled sample put one in ~1/4 of the cylinders).
+    // Marker holes (and other pores) inside the pair's spheres: voxels at least kHoleMinDepth inside
+    // a fitted sphere that read 0.1 below the two blurred spheres' model Phi(depth / sigma) and whose
+    // 3x3x3 mean reads 0.2 below the model's (4 noise sigmas of the mean even at SNR 5). A neck only
+    // adds solid to that model, so a deficit is never the neck. The model has no holes, so voxels
+    // within 2 sigma + 0.5 of one are left out (the blur of a hole reaches ~2 % of the contrast there;
+    // a wider mask cut the bins near the plane): a hole in a cap read as missing solid and hid small
+    // necks (2 holes per sphere in the bundled sample put one in ~1/4 of the cylinders). The test
+    // reaches up to the surface because a hole drilled ~20 degrees off the link opens beside the neck:
+    // sought only sigma + 1.5 deep, its mouth and blur stayed unmasked and read as a smaller neck
+    // (bundled sample scan 0 without noise: neck RMS 0.37 voxel, bias -0.15; from 0.5 voxel deep,
+    // 0.18-0.21 and -0.03).
     std::vector<Vec3> holes;
-    const double deep = s + 1.5, hole_reach2 = std::pow(2.0 * s + 0.5, 2);
-    auto box_mean = [&](std::int64_t x, std::int64_t y, std::int64_t z) {
+    constexpr double kHoleMinDepth = 0.5;
+    const double hole_reach2 = std::pow(2.0 * s + 0.5, 2);
+    auto pair_depth = [&](const Vec3& q) {
+      return std::max(a.radius_vox - (q - a.centre_vox).norm(), b.radius_vox - (q - b.centre_vox).norm());
+    };
+    auto pair_model = [&](double depth) { return 0.5 * std::erfc(-depth / (std::sqrt(2.0) * s)); };
+    // 3x3x3 means (clipped at the volume) of the data and of the two spheres' model.
+    auto box_deficit = [&](std::int64_t x, std::int64_t y, std::int64_t z) {
       double sum = 0.0;
       int cnt = 0;
       for (std::int64_t dz = std::max<std::int64_t>(0, z - 1); dz <= std::min<std::int64_t>(v.nz() - 1, z + 1); ++dz)
         for (std::int64_t dy = std::max<std::int64_t>(0, y - 1); dy <= std::min<std::int64_t>(v.ny() - 1, y + 1); ++dy)
           for (std::int64_t dx = std::max<std::int64_t>(0, x - 1); dx <= std::min<std::int64_t>(v.nx() - 1, x + 1); ++dx)
-            sum += sampler.Voxel(dx, dy, dz), ++cnt;
+            sum += pair_model(pair_depth(Vec3(dx, dy, dz))) - sampler.Voxel(dx, dy, dz), ++cnt;
       return sum / cnt;
     };
     // Holes are sought only where they can mask a cylinder voxel: within the cylinder widened by
@@ -647,8 +692,10 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
             continue;
           for (std::int64_t x = xa; x <= xb; ++x) {
             const Vec3 q(x, y, z);
-            const double depth = std::max(a.radius_vox - (q - a.centre_vox).norm(), b.radius_vox - (q - b.centre_vox).norm());
-            if (depth >= deep && sampler.Voxel(x, y, z) < 0.9 && box_mean(x, y, z) < 0.8) holes.push_back(q);
+            const double depth = pair_depth(q);
+            if (depth < kHoleMinDepth) continue;
+            if (sampler.Voxel(x, y, z) >= pair_model(depth) - 0.1) continue;
+            if (box_deficit(x, y, z) > 0.2) holes.push_back(q);
           }
         }
     }

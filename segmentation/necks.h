@@ -6,7 +6,9 @@
 // rings' mean solid fractions times their exact areas, out to the bin's first empty ring. Voxels
 // within 2.5 sigma + 0.5 of any other fitted sphere are masked out (a common neighbour reaching into
 // the cylinder read as neck material), and so are voxels within 2 sigma + 0.5 of a marker hole (a
-// pore sigma + 1.5 below a fitted surface). The model cross-section max(r_f(t), r_i(t), r_j(t))
+// deficit against the two blurred spheres, from 0.5 voxel inside a fitted surface). Near a volume
+// face each ring is read from its part inside the volume (a bin's cylinder ends at its first ring
+// less than a quarter inside). The model cross-section max(r_f(t), r_i(t), r_j(t))
 // (discs of the fitted spheres and of the torus fillet of waist a, NeckFilletProfile), blurred in its
 // plane (Rice distribution, cut at the cylinder) and along the link (Gaussian) with the data's edge
 // sigma (PSF + partial volume), predicts A(t). Two models are fitted to the bins, weighted by their
@@ -16,7 +18,7 @@
 // a confirmed neck (kContactNeck) also needs a >= min_neck_radius_vox (0.5) and a link solid fraction above
 // solid_fraction_min. Connected pairs below those, pairs whose fitted gap is below
 // ambiguous_gap_vox, and pairs where the connected model is favoured without strong evidence are
-// kContactAmbiguous; the rest are dropped. Where the cylinder leaves the volume the neck is not
+// kContactAmbiguous; the rest are dropped. Where the link itself leaves the volume the neck is not
 // measured: a pair overlapping by >= ambiguous_gap_vox with a solid link is kept as a contact
 // without kContactNeck, one with a gap below ambiguous_gap_vox is ambiguous.
 #pragma once

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "core/measure.h"
+#include "core/units.h"
 #include "phantom/render.h"
 #include "scene.h"
 
@@ -65,6 +66,23 @@ VolumeF32 Render(const Triangle& t, const Shape3& shape, unsigned seed) {
   return phantom::RenderScan(t.particles, t.contacts, MarkerSet{}, scene.render);
 }
 
+// A pair's volume, the rendered grey levels and the data's edge blur (PSF 1 voxel + partial volume).
+const Shape3 kPairShape{64, 40, 40};
+const GreyLevels kRenderedLevels{0.1, 1.0, 0.55, 0.0, 0.0, "manual"};
+const double kRenderedSigma = std::sqrt(1.0 + 1.0 / 12.0);
+
+// Two spheres R = 11 with a Coble neck of radius a (overlap a^2 / 2R) along x, sphere 0 at c0.
+Triangle MakeNeckedPair(const Vec3& c0, double a) {
+  Triangle t;
+  const double r = 11.0, h = a * a / (2.0 * r);
+  const Vec3 c1 = c0 + Vec3(2.0 * r - h, 0.0, 0.0);
+  t.particles.Add(0, c0 * 1e-6, r * 1e-6);
+  t.particles.Add(1, c1 * 1e-6, r * 1e-6);
+  t.contacts.Add(0, 1, h * 1e-6, a * 1e-6, kContactNeck);
+  t.spheres = {{c0, r}, {c1, r}};
+  return t;
+}
+
 TEST(SegmentationNecks, CommonNeighbourIsNotANeck) {
   const Shape3 shape{64, 72, 52};
   const GreyLevels levels{0.1, 1.0, 0.55, 0.0, 0.0, "manual"};
@@ -99,20 +117,15 @@ TEST(SegmentationNecks, FilletNecksReadTrue) {
   // resolved (rho = a^2 / 2(R - a) >= ~0.6 voxel, a >= 3.5 here) read within 0.5 voxel; below, the
   // fillet's volume (< 2 voxel^3) is under the noise and the reading tends to the intersection-circle
   // radius a / sqrt(2), never above a + 0.5 (no phantom neck out of the overlap).
-  const Shape3 shape{64, 40, 40};
-  const GreyLevels levels{0.1, 1.0, 0.55, 0.0, 0.0, "manual"};
-  const double sigma = std::sqrt(1.0 + 1.0 / 12.0);
+  const Shape3 shape = kPairShape;
+  const GreyLevels levels = kRenderedLevels;
+  const double sigma = kRenderedSigma;
   double se = 0.0;
   int n = 0;
   for (const double a : {1.8, 2.5, 3.5, 4.5, 5.5})
     for (unsigned seed = 1; seed <= 2; ++seed) {
       const double r = 11.0, h = a * a / (2.0 * r);
-      Triangle t;
-      const Vec3 c0(19.6, 20.2, 19.7), c1 = c0 + Vec3(2.0 * r - h, 0.0, 0.0);
-      t.particles.Add(0, c0 * 1e-6, r * 1e-6);
-      t.particles.Add(1, c1 * 1e-6, r * 1e-6);
-      t.contacts.Add(0, 1, h * 1e-6, a * 1e-6, kContactNeck);
-      t.spheres = {{c0, r}, {c1, r}};
+      const Triangle t = MakeNeckedPair(Vec3(19.6, 20.2, 19.7), a);
       const VolumeF32 v = Render(t, shape, seed);
       ContactOptions o;
       o.min_neck_radius_vox = 0.0;  // report every measured neck
@@ -125,6 +138,86 @@ TEST(SegmentationNecks, FilletNecksReadTrue) {
       if (a >= 3.5) {
         EXPECT_NEAR(read, a, 0.5) << a;
         se += std::pow(read - a, 2);
+        ++n;
+      }
+    }
+  EXPECT_LT(std::sqrt(se / n), 0.3);
+}
+
+TEST(SegmentationNecks, NeckAtTheVolumeFaceIsMeasuredFromItsRings) {
+  // Spheres cut by the volume's faces: the link runs 2 voxels from the y = 0 face, so the 8-voxel
+  // cylinder leaves the volume. The rings are read from their part inside (the solid is
+  // axisymmetric). Before, the cylinder was shrunk to fit (here under 2.5 voxels: unmeasured), and a
+  // Coble neck overlapping by < 0.5 voxel (a = 3: 0.41) was flagged ambiguous, not counted in Z.
+  const Shape3 shape = kPairShape;
+  const GreyLevels levels = kRenderedLevels;
+  const double sigma = kRenderedSigma;
+  double se = 0.0;
+  int n = 0;
+  for (const double a : {3.0, 4.0})
+    for (unsigned seed = 1; seed <= 2; ++seed) {
+      const Triangle t = MakeNeckedPair(Vec3(19.6, 2.0, 19.7), a);
+      const VolumeF32 v = Render(t, shape, seed);
+      const auto pcs = MeasureContacts(v, t.spheres, levels, sigma, ContactOptions{});
+      ASSERT_EQ(pcs.size(), 1u);
+      EXPECT_TRUE(pcs[0].measured) << a;
+      ASSERT_TRUE(pcs[0].flags & kContactNeck) << a << " flags " << pcs[0].flags;
+      se += std::pow(pcs[0].neck_radius_vox - a, 2);
+      ++n;
+    }
+  EXPECT_LT(std::sqrt(se / n), 0.5);  // issue 4: neck radius RMS <= 0.5 voxel
+  // A gap of one voxel at the face is no neck.
+  Triangle gap;
+  const Vec3 c0(19.6, 2.0, 19.7), c1 = c0 + Vec3(23.0, 0.0, 0.0);
+  gap.particles.Add(0, c0 * 1e-6, 11e-6);
+  gap.particles.Add(1, c1 * 1e-6, 11e-6);
+  gap.spheres = {{c0, 11.0}, {c1, 11.0}};
+  for (unsigned seed = 1; seed <= 2; ++seed) {
+    const auto pcs = MeasureContacts(Render(gap, shape, seed), gap.spheres, levels, sigma, ContactOptions{});
+    for (const auto& pc : pcs) EXPECT_FALSE(pc.flags & kContactNeck) << "gap read as a neck of " << pc.neck_radius_vox;
+  }
+  // The link itself outside the volume: not measured, and not a neck.
+  Triangle out;
+  const Vec3 d0(19.6, -1.0, 19.7), d1 = d0 + Vec3(22.0 - 0.41, 0.0, 0.0);
+  out.particles.Add(0, d0 * 1e-6, 11e-6);
+  out.particles.Add(1, d1 * 1e-6, 11e-6);
+  out.contacts.Add(0, 1, 0.41e-6, 3e-6, kContactNeck);
+  out.spheres = {{d0, 11.0}, {d1, 11.0}};
+  const auto pcs = MeasureContacts(Render(out, shape, 1), out.spheres, levels, sigma, ContactOptions{});
+  ASSERT_EQ(pcs.size(), 1u);
+  EXPECT_FALSE(pcs[0].measured);
+  EXPECT_TRUE(pcs[0].flags & kContactAmbiguous);
+}
+
+TEST(SegmentationNecks, HoleOpeningBesideTheNeckIsMasked) {
+  // A 4 x 4 x 6 voxel marker hole drilled 20 degrees off the link opens beside a neck of a = 3.5
+  // (the bundled sample's larger hole; seed 003's 8 x 8 x 12 um FIB holes at 2 um voxels). Its
+  // mouth and blur, unmasked, read as missing neck solid: searched only sigma + 1.5 deep, the hole
+  // read such necks 0.5-1.1 voxel small without noise. Blur 1, SNR 10 and noise-free.
+  const Shape3 shape = kPairShape;
+  const GreyLevels levels = kRenderedLevels;
+  const double sigma = kRenderedSigma;
+  const double a = 3.5;
+  double se = 0.0;
+  int n = 0;
+  for (const double phi_deg : {20.0, 25.0})
+    for (const double turn_deg : {0.0, 90.0, 200.0}) {
+      const double phi = phi_deg * kPi / 180.0, turn = turn_deg * kPi / 180.0;
+      MarkerSet m;
+      m.Add(0, Vec3(std::cos(phi), std::sin(phi) * std::cos(turn), std::sin(phi) * std::sin(turn)), 4e-6, 6e-6);
+      const Triangle t = MakeNeckedPair(Vec3(19.6, 20.2, 19.7), a);
+      for (const bool noisy : {false, true}) {
+        testing::LatticeScene scene = testing::MakeLattice(shape, 1, 1, 1, 5.0, 0.0, 0.0, 1.0, 1.0, 0, 3);
+        if (!noisy) scene.render.imaging.noise = phantom::NoiseKind::kNone;
+        const VolumeF32 v = phantom::RenderScan(t.particles, t.contacts, m, scene.render);
+        const auto pcs = MeasureContacts(v, t.spheres, levels, sigma, ContactOptions{});
+        ASSERT_EQ(pcs.size(), 1u);
+        ASSERT_TRUE(pcs[0].flags & kContactNeck) << phi_deg << " " << turn_deg;
+        const double err = pcs[0].neck_radius_vox - a;
+        if (!noisy) {
+          EXPECT_LT(std::abs(err), 0.35) << phi_deg << " " << turn_deg;
+        }
+        se += err * err;
         ++n;
       }
     }
