@@ -60,6 +60,29 @@ bool CylinderRowSpan(const Vec3& p0, const Vec3& n, double len, double r, double
   return *x0 <= *x1;
 }
 
+// Blurred edge Phi(t / sigma) of a solid at depth t (> 0 inside), tabulated (step 1/32 voxel,
+// linear; 0 and 1 beyond 5 sigma).
+class EdgeTable {
+ public:
+  explicit EdgeTable(double sigma) : t0_(-5.0 * sigma) {
+    const int n = static_cast<int>(std::ceil(10.0 * sigma / kStep)) + 2;
+    f_.resize(n);
+    for (int k = 0; k < n; ++k) f_[k] = 0.5 * std::erfc(-(t0_ + k * kStep) / (std::sqrt(2.0) * sigma));
+  }
+  double At(double t) const {
+    const double x = (t - t0_) / kStep;
+    if (x <= 0.0) return 0.0;
+    const auto k = static_cast<std::size_t>(x);
+    if (k + 1 >= f_.size()) return 1.0;
+    return f_[k] + (x - static_cast<double>(k)) * (f_[k + 1] - f_[k]);
+  }
+
+ private:
+  static constexpr double kStep = 1.0 / 32.0;
+  double t0_;
+  std::vector<double> f_;
+};
+
 // A ring read from less than this share of its circumference (the rest outside the volume) ends
 // its bin's cylinder: the ring mean of a small arc is noisy and leans on the axisymmetry.
 constexpr double kMinRingCoverage = 0.25;
@@ -567,6 +590,7 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
   if (!(noise.solid > 0.0)) noise.solid = levels.solid_sigma > 0 && contrast > 0 ? levels.solid_sigma / contrast : 0.1;
   if (!(noise.pore > 0.0)) noise.pore = levels.pore_sigma > 0 && contrast > 0 ? levels.pore_sigma / contrast : noise.solid;
   const double noise_s2 = noise.solid * noise.solid, noise_p2 = noise.pore * noise.pore;
+  const EdgeTable edge(s);
 #pragma omp parallel
   {
   std::map<int, std::vector<double>> tables;
@@ -669,7 +693,7 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
     auto pair_depth = [&](const Vec3& q) {
       return std::max(a.radius_vox - (q - a.centre_vox).norm(), b.radius_vox - (q - b.centre_vox).norm());
     };
-    auto pair_model = [&](double depth) { return 0.5 * std::erfc(-depth / (std::sqrt(2.0) * s)); };
+    auto pair_model = [&](double depth) { return edge.At(depth); };
     // 3x3x3 means (clipped at the volume) of the data and of the two spheres' model.
     auto box_deficit = [&](std::int64_t x, std::int64_t y, std::int64_t z) {
       double sum = 0.0;
@@ -692,9 +716,10 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
             continue;
           for (std::int64_t x = xa; x <= xb; ++x) {
             const Vec3 q(x, y, z);
+            const double f = sampler.Voxel(x, y, z);
+            if (f >= 0.9) continue;  // the model is at most 1
             const double depth = pair_depth(q);
-            if (depth < kHoleMinDepth) continue;
-            if (sampler.Voxel(x, y, z) >= pair_model(depth) - 0.1) continue;
+            if (depth < kHoleMinDepth || f >= pair_model(depth) - 0.1) continue;
             if (box_deficit(x, y, z) > 0.2) holes.push_back(q);
           }
         }
