@@ -178,26 +178,50 @@ class LinkAreaModel {
   // axial_var (optional, per bin): variance of the bin's voxel positions along the link about its
   // offset, added to sigma^2 (the offsets are then the voxels' mean positions); without it each bin
   // is a uniform box of width `bin` about its offset.
+  // The in-plane mass is evaluated once per Chi2 on a common grid t_k = t0 + k dt (per distinct
+  // table), and each bin's axial kernel is sampled at the grid points it covers: the bins' kernels
+  // (+-4 sigma, bins 1 voxel apart) overlap ~8-fold, and evaluating the mass per bin and kernel point
+  // took most of the contact stage.
   LinkAreaModel(double r_i, double r_j, double distance, double sigma, const std::vector<double>& offsets,
                 const std::vector<const std::vector<double>*>& tables, double dr, double bin,
                 const std::vector<double>* axial_var = nullptr)
-      : r_i_(r_i), r_j_(r_j), distance_(distance), offsets_(offsets), tables_(tables), dr_(dr) {
+      : r_i_(r_i), r_j_(r_j), distance_(distance), dr_(dr) {
     const double s = std::max(sigma, 0.2);
     dt_ = std::min(0.1, 0.2 * s);
-    for (std::size_t p = 0; p < offsets.size(); ++p) {
-      const double sp = axial_var ? std::sqrt(s * s + std::max(0.0, (*axial_var)[p])) : s;
-      const double box = axial_var ? 0.0 : bin;
-      const int half = static_cast<int>(std::ceil((4.0 * sp + 0.5 * box) / dt_));
-      std::vector<double> g(2 * half + 1);
+    const std::size_t nb = offsets.size();
+    std::vector<int> lo(nb), hi(nb);
+    double t_min = std::numeric_limits<double>::infinity();
+    std::vector<double> sp(nb), box(nb);
+    for (std::size_t p = 0; p < nb; ++p) {
+      sp[p] = axial_var ? std::sqrt(s * s + std::max(0.0, (*axial_var)[p])) : s;
+      box[p] = axial_var ? 0.0 : bin;
+      t_min = std::min(t_min, offsets[p] - (4.0 * sp[p] + 0.5 * box[p]));
+    }
+    t0_ = nb > 0 ? t_min - dt_ : 0.0;
+    bins_.resize(nb);
+    for (std::size_t p = 0; p < nb; ++p) {
+      const double reach = 4.0 * sp[p] + 0.5 * box[p];
+      Bin& bn = bins_[p];
+      const int k0 = static_cast<int>(std::ceil((offsets[p] - reach - t0_) / dt_));
+      const int k1 = static_cast<int>(std::floor((offsets[p] + reach - t0_) / dt_));
+      bn.k0 = k0;
       double gsum = 0.0;
-      for (int k = -half; k <= half; ++k) {
-        const double u = k * dt_;
-        gsum += g[k + half] = box > 0 ? 0.5 * (std::erf((u + 0.5 * box) / (std::sqrt(2.0) * sp)) -
-                                               std::erf((u - 0.5 * box) / (std::sqrt(2.0) * sp)))
-                                      : std::exp(-0.5 * u * u / (sp * sp));
+      for (int k = k0; k <= k1; ++k) {
+        const double u = t0_ + k * dt_ - offsets[p];
+        const double g = box[p] > 0 ? 0.5 * (std::erf((u + 0.5 * box[p]) / (std::sqrt(2.0) * sp[p])) -
+                                             std::erf((u - 0.5 * box[p]) / (std::sqrt(2.0) * sp[p])))
+                                    : std::exp(-0.5 * u * u / (sp[p] * sp[p]));
+        bn.g.push_back(g);
+        gsum += g;
       }
-      for (auto& x : g) x /= gsum;
-      g_.push_back(std::move(g));
+      for (auto& x : bn.g) x /= gsum;
+      // The bin's table: one mass profile per distinct table.
+      std::size_t t = 0;
+      while (t < tables_.size() && tables_[t] != tables[p]) ++t;
+      if (t == tables_.size()) tables_.push_back(tables[p]), span_.push_back({k0, k1});
+      span_[t].first = std::min(span_[t].first, k0);
+      span_[t].second = std::max(span_[t].second, k1);
+      bn.table = static_cast<int>(t);
     }
   }
 
@@ -215,14 +239,16 @@ class LinkAreaModel {
   double Chi2(double a, double u, double e, const std::vector<double>& areas, const std::vector<double>& w) const {
     const double d = Distance(e), ci = u - 0.5 * e;
     const NeckFilletProfile fillet(r_i_, r_j_, d, a);
-    double c = 0.0;
-    for (std::size_t p = 0; p < offsets_.size(); ++p) {
-      const std::vector<double>& table = *tables_[p];
-      const std::vector<double>& g = g_[p];
-      const int half = static_cast<int>(g.size() / 2);
-      double m = 0.0;
-      for (int k = -half; k <= half; ++k) {
-        const double t = offsets_[p] + k * dt_ - ci;
+    // In-plane mass of the solid's cross-section at every grid point, per table.
+    thread_local std::vector<std::vector<double>> mass;
+    if (mass.size() < tables_.size()) mass.resize(tables_.size());
+    for (std::size_t tb = 0; tb < tables_.size(); ++tb) {
+      const std::vector<double>& table = *tables_[tb];
+      const auto [k0, k1] = span_[tb];
+      std::vector<double>& m = mass[tb];
+      m.assign(static_cast<std::size_t>(k1 - k0 + 1), 0.0);
+      for (int k = k0; k <= k1; ++k) {
+        const double t = t0_ + k * dt_ - ci;
         const double a2 = r_i_ * r_i_ - t * t, b2 = r_j_ * r_j_ - (d - t) * (d - t);
         const double rf = fillet.Radius(t);
         const double r2 = std::max({rf * rf, a2, b2, 0.0});
@@ -230,22 +256,34 @@ class LinkAreaModel {
         const double x = std::sqrt(r2) / dr_;
         const std::size_t i = std::min(static_cast<std::size_t>(x), table.size() - 2);
         const double f = std::min(1.0, x - static_cast<double>(i));
-        m += g[k + half] * (table[i] + f * (table[i + 1] - table[i]));
+        m[static_cast<std::size_t>(k - k0)] = table[i] + f * (table[i + 1] - table[i]);
       }
+    }
+    double c = 0.0;
+    for (std::size_t p = 0; p < bins_.size(); ++p) {
+      const Bin& bn = bins_[p];
+      const double* m = mass[static_cast<std::size_t>(bn.table)].data() + (bn.k0 - span_[bn.table].first);
+      double model = 0.0;
+      for (std::size_t k = 0; k < bn.g.size(); ++k) model += bn.g[k] * m[k];
       // Huber loss at kHuber standard deviations: a bin holding a marker hole or an unmasked part of
       // another particle (off by 10 sd and more) must not decide the comparison.
-      const double z = std::abs(areas[p] - m) * std::sqrt(w[p]);
+      const double z = std::abs(areas[p] - model) * std::sqrt(w[p]);
       c += z <= kHuber ? z * z : 2.0 * kHuber * z - kHuber * kHuber;
     }
     return c;
   }
 
  private:
+  struct Bin {
+    int k0 = 0;             // first grid point of the kernel
+    int table = 0;          // index into tables_
+    std::vector<double> g;  // axial kernel at grid points k0, k0 + 1, ... (normalised)
+  };
   double r_i_, r_j_, distance_;
-  const std::vector<double>& offsets_;
-  const std::vector<const std::vector<double>*>& tables_;
-  double dr_, dt_ = 0.1;
-  std::vector<std::vector<double>> g_;  // axial kernel of each bin (step dt_, centred)
+  double dr_, dt_ = 0.1, t0_ = 0.0;
+  std::vector<const std::vector<double>*> tables_;  // distinct tables
+  std::vector<std::pair<int, int>> span_;           // grid range [k0, k1] per distinct table
+  std::vector<Bin> bins_;
 };
 
 // Golden-section minimum of f on [lo, hi] (n iterations); returns the abscissa, *fmin its value.
