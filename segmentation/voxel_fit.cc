@@ -400,8 +400,21 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
       if (outlier[c]) out_dir.push_back(centre_dir[c]);
     const double reach = (std::sqrt(2.0) / m * rad + 2.0 * sigma + 0.5) / rad;  // chord on the unit sphere
     const double reach2 = reach * reach;
+    // Cells that hold no direction within reach of an outlier are skipped: a direction in cell c lies
+    // within sqrt(2) / m of the cell's centre direction (the radial projection onto the sphere does
+    // not lengthen the cube face's coordinates, and a cell's half-diagonal there is sqrt(2) / m).
+    std::vector<char> near(cells, 0);
+    const double cell_reach = reach + 1.5 / m;
+    for (int c = 0; c < cells; ++c) {
+      const Vec3 cd = CubeCellCentre(c, m);
+      for (const Vec3& o : out_dir)
+        if ((cd - o).squaredNorm() < cell_reach * cell_reach) {
+          near[c] = 1;
+          break;
+        }
+    }
     for (std::size_t i = 0; i < n; ++i) {
-      if (drop[i]) continue;
+      if (drop[i] || !near[cell_of[i]]) continue;
       const ShellVoxel& q = vox[i];
       const Vec3 d = Vec3(q.dx - p(0), q.dy - p(1), q.dz - p(2)).normalized();
       for (const Vec3& o : out_dir)
