@@ -577,19 +577,8 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
     }
     if (moved < 0) return false;
     // Done when this step, or the next one predicted from (super-)linear convergence
-    // (e_k+1 <= e_k^2 / e_k-1), is below 1e-4 voxel; or, after a Newton step, when the next one
-    // predicted from its quadratic convergence, e_k+1 <= e_k^2 / sigma (the blurred edge's curvature
-    // scale; measured 0.2-0.8 e_k^2 per voxel), is below a quarter of the fit's own standard error:
-    // the steps left would move the sphere by under a quarter of its noise, adding at most 3 % to
-    // it in quadrature. From the subset's optimum (a Newton step of 0.02-0.04 voxel at R 20) that is
-    // usually one pass over the shell; the chord step it saves cost ~10 % of the refinement.
+    // (e_k+1 <= e_k^2 / e_k-1), is below 1e-4 voxel.
     if (moved < 1e-4 || (it > 0 && moved * moved < 1e-4 * prev)) break;
-    if (it != 1 && ne.n > 7) {
-      const double s2 = ne.n * ne.sum_psi2 / ((ne.n - 7.0) * std::max(1e-12, ne.sum_dpsi));
-      const Mat7 cov = s2 * ne.jtj.inverse();
-      const double se = std::sqrt(std::max(0.0, std::min({cov(0, 0), cov(1, 1), cov(2, 2), cov(3, 3)})));
-      if (moved * moved / std::max(p(6), 0.3) < 0.25 * se) break;
-    }
     prev = moved;
   }
   // Accepted moves: 1 voxel from a profile fit, 2 with modelled neighbours (starts from too few profiles).
