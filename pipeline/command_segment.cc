@@ -87,9 +87,11 @@ void AddSegmentCommand(CLI::App& app, const GlobalFlags& flags, Action* action) 
         }
         if (!flags.quiet) {
           reporter.Finish();
-          std::fprintf(stderr, "scan %zu: %lld particles, %lld contacts, density %.4f, Z %.2f\n", k,
-                       static_cast<long long>(sc.particles.size()),
-                       static_cast<long long>(sc.contacts.size()), sc.density_voxels,
+          // Ambiguous pairs (a gap or neck the data cannot decide) are in contacts.csv but not in Z.
+          const auto ambiguous = static_cast<long long>(s.summary.num_ambiguous);
+          std::fprintf(stderr, "scan %zu: %lld particles, %lld contacts (+%lld ambiguous, not in Z), density %.4f, Z %.2f\n",
+                       k, static_cast<long long>(sc.particles.size()),
+                       static_cast<long long>(sc.contacts.size()) - ambiguous, ambiguous, sc.density_voxels,
                        sc.coordination_all);
         }
       };
