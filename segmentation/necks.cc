@@ -189,7 +189,6 @@ class LinkAreaModel {
     const double s = std::max(sigma, 0.2);
     dt_ = std::min(0.1, 0.2 * s);
     const std::size_t nb = offsets.size();
-    std::vector<int> lo(nb), hi(nb);
     double t_min = std::numeric_limits<double>::infinity();
     std::vector<double> sp(nb), box(nb);
     for (std::size_t p = 0; p < nb; ++p) {
@@ -747,10 +746,15 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
     const double hole_reach = std::sqrt(hole_reach2);
     const std::int64_t bx_lo = static_cast<std::int64_t>(std::ceil(box_lo.x())), bx_hi = static_cast<std::int64_t>(box_hi.x());
     if (inside) {
-      for (std::int64_t z = static_cast<std::int64_t>(std::ceil(box_lo.z())); z <= static_cast<std::int64_t>(box_hi.z()); ++z)
-        for (std::int64_t y = static_cast<std::int64_t>(std::ceil(box_lo.y())); y <= static_cast<std::int64_t>(box_hi.y()); ++y) {
+      // The widened cylinder's bounding box (radius disc + reach, ends moved out by reach): the
+      // cylinder's own box missed holes up to a reach beyond it.
+      const Vec3 h_lo = (p0.cwiseMin(p1).array() - disc - 2.0 * hole_reach).max(0.0),
+                 h_hi = (p0.cwiseMax(p1).array() + disc + 2.0 * hole_reach).min(Eigen::Array3d(ext[0], ext[1], ext[2]));
+      const std::int64_t hx_lo = static_cast<std::int64_t>(std::ceil(h_lo.x())), hx_hi = static_cast<std::int64_t>(h_hi.x());
+      for (std::int64_t z = static_cast<std::int64_t>(std::ceil(h_lo.z())); z <= static_cast<std::int64_t>(h_hi.z()); ++z)
+        for (std::int64_t y = static_cast<std::int64_t>(std::ceil(h_lo.y())); y <= static_cast<std::int64_t>(h_hi.y()); ++y) {
           std::int64_t xa = 0, xb = -1;
-          if (!CylinderRowSpan(p0 - hole_reach * n, n, len + 2.0 * hole_reach, disc + hole_reach, y, z, bx_lo, bx_hi, &xa, &xb))
+          if (!CylinderRowSpan(p0 - hole_reach * n, n, len + 2.0 * hole_reach, disc + hole_reach, y, z, hx_lo, hx_hi, &xa, &xb))
             continue;
           for (std::int64_t x = xa; x <= xb; ++x) {
             const Vec3 q(x, y, z);
