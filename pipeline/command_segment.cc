@@ -81,7 +81,7 @@ void AddSegmentCommand(CLI::App& app, const GlobalFlags& flags, Action* action) 
         coord.Add(sc.info.time_s, sc.coordination_all);
         if (!csv_dir->empty()) {
           const std::string d = *csv_dir + "/" + ScanDir(k);
-          WriteFileAtomic(d + "/particles.csv", ParticlesCsv(sc.particles, vox));
+          WriteFileAtomic(d + "/particles.csv", ParticlesCsv(sc.particles, vox, sc.info.origin_m));
           WriteFileAtomic(d + "/contacts.csv", ContactsCsv(sc.contacts));
           WriteFileAtomic(d + "/summary.txt", s.summary.BriefReport());
         }

@@ -168,7 +168,7 @@ void EnsureParentFolder(const std::string& path) {
   if (ec) throw FileError(path, "cannot create its folder: " + ec.message());
 }
 
-std::string ParticlesCsv(const ParticleSet& p, double vox) {
+std::string ParticlesCsv(const ParticleSet& p, double vox, const Vec3& origin_m) {
   std::ostringstream os;
   os << "id,x,y,z,r";
   if (vox > 0) os << ",x_vox,y_vox,z_vox,r_vox";
@@ -179,9 +179,10 @@ std::string ParticlesCsv(const ParticleSet& p, double vox) {
     const Vec3& x = p.position_m[k];
     os << p.id[k] << ',' << Fmt(x.x()) << ',' << Fmt(x.y()) << ',' << Fmt(x.z()) << ','
        << Fmt(p.radius_m[k]);
-    if (vox > 0)
-      os << ',' << Fmt(x.x() / vox) << ',' << Fmt(x.y() / vox) << ',' << Fmt(x.z() / vox) << ','
-         << Fmt(p.radius_m[k] / vox);
+    if (vox > 0) {
+      const Vec3 i = (x - origin_m) / vox;
+      os << ',' << Fmt(i.x()) << ',' << Fmt(i.y()) << ',' << Fmt(i.z()) << ',' << Fmt(p.radius_m[k] / vox);
+    }
     if (q) {
       const auto& qq = p.quality[k];
       os << ',' << Fmt(qq.fit_residual_m) << ',' << Fmt(qq.centre_sigma_m) << ','

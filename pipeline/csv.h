@@ -41,7 +41,10 @@ void EnsureParentFolder(const std::string& path);
 
 // Formatting helpers: numbers as "%.10g".
 std::string FormatNumber(double v);
-std::string ParticlesCsv(const ParticleSet& p, double voxel_size_m = 0.0);  // + *_vox if voxel size
+// With a voxel size, also `x_vox,y_vox,z_vox,r_vox`: the centre in voxel indices of the scan's
+// volume ((x - origin) / voxel size, `origin_m` the world position of voxel (0,0,0)'s centre, as in
+// core/volume.h), which is where a slice viewer shows the sphere, and the radius in voxels.
+std::string ParticlesCsv(const ParticleSet& p, double voxel_size_m = 0.0, const Vec3& origin_m = Vec3::Zero());
 std::string ContactsCsv(const ContactSet& c);
 std::string CurveCsv(const Curve& c);
 

@@ -179,7 +179,7 @@ std::string RunPhantom(const PhantomRunOptions& run, const ProgressCallback& pro
     }
     if (!run.csv_dir.empty()) {
       const std::string d = run.csv_dir + "/" + Name("scan", k);
-      WriteFileAtomic(d + "/particles.csv", ParticlesCsv(t.particles, t.info.voxel_size_m));
+      WriteFileAtomic(d + "/particles.csv", ParticlesCsv(t.particles, t.info.voxel_size_m, t.info.origin_m));
       WriteFileAtomic(d + "/contacts.csv", ContactsCsv(t.contacts));
     }
     report << Name("scan", k) << ": t = " << t.info.time_s << " s, T = " << t.info.temperature_K

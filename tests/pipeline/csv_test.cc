@@ -47,6 +47,22 @@ TEST_F(PipelineCsv, ParticlesRoundTrip) {
   EXPECT_NEAR(t.rows[0][t.Column("r_vox")], 25.0, 1e-6);
 }
 
+// x_vox, y_vox, z_vox are indices of the scan's volume: (x - origin) / voxel size, where a slice viewer
+// shows the sphere (a beamline volume's origin is rarely zero: the sample's is (-6, -6, 11.5) voxels).
+TEST_F(PipelineCsv, VoxelColumnsAreIndicesOfTheVolume) {
+  ParticleSet p;
+  p.Add(1, Vec3(1e-4, 2e-4, 3e-4), 5e-5);
+  const Vec3 origin(-1.2e-5, 4e-6, 2.3e-5);
+  const auto path = (dir_ / "particles.csv").string();
+  WriteFileAtomic(path, ParticlesCsv(p, 2e-6, origin));
+  const CsvTable t = ReadCsv(path);
+  EXPECT_NEAR(t.rows[0][t.Column("x_vox")], 56.0, 1e-9);
+  EXPECT_NEAR(t.rows[0][t.Column("y_vox")], 98.0, 1e-9);
+  EXPECT_NEAR(t.rows[0][t.Column("z_vox")], 138.5, 1e-9);
+  EXPECT_NEAR(t.rows[0][t.Column("r_vox")], 25.0, 1e-9);
+  EXPECT_NEAR(ReadParticlesCsv(path).position_m[0].x(), 1e-4, 1e-15);  // metres unchanged
+}
+
 TEST_F(PipelineCsv, BadFilesGiveOneLineErrors) {
   EXPECT_THROW(ReadCsv((dir_ / "missing.csv").string()), FileError);
   EXPECT_THROW(ReadCsv(Write("empty.csv", "")), FileError);
