@@ -232,7 +232,12 @@ double ResidualScale(const std::vector<ShellVoxel>& vox, std::size_t stride, con
     const double u = Vec3(q.dx - p(0), q.dy - p(1), q.dz - p(2)).norm();
     buf.push_back(std::abs(p(4) + p(5) * (table.At(u - p(3)).f + q.g) - q.f));
   }
-  return std::max(1e-4, 1.4826 * Median(buf));
+  // Floored at 1 % of the contrast B, the blurred-ball model's own accuracy (as in MaskAnomalies):
+  // on noise-free or very clean data the MAD of the residuals is ~2e-4 of the contrast, the Tukey
+  // cut-off then lies below the model's error, voxels flip in and out of it with every 0.01 voxel
+  // of motion, and a Newton step on that rugged loss jumped 0.7 voxel to a fit with a tenth of the
+  // shell as inliers (the noise-free render of the bundled sample, scan 3).
+  return std::max({1e-4, 0.01 * std::abs(p(5)), 1.4826 * Median(buf)});
 }
 
 // Cube-map cell of a direction (n x n cells per face) and the unit direction of a cell's centre.

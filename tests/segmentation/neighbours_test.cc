@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <random>
 
 #include "packing_scene.h"
@@ -168,4 +169,52 @@ TEST(SegmentationNeighbours, MarkerCountIsChecked) {
 }
 
 }  // namespace
+// Noise-free sintered packings (6-10 necks per sphere, two marker holes each): every sphere is found
+// once and, where the voxel fit converged (not flagged) and the sphere is not cut by a face, its centre
+// and radius are within a few hundredths of a voxel. On the noise-free render of the bundled sample the
+// robust scale of the residuals fell to ~2e-4 of the contrast, below the blurred-ball model's own
+// accuracy; the Tukey loss at that scale is rugged, and a Newton step jumped 0.73 voxel to a fit with
+// a tenth of the shell as inliers (centre 0.54, radius -0.42 voxel off). The scale is floored at 1 %
+// of the contrast now.
+TEST(SegmentationNeighbours, NoiseFreePackingIsFittedToHundredthsOfAVoxel) {
+  for (unsigned seed : {2u, 3u}) {
+    for (double blur : {0.7, 1.0}) {
+      testing::PackingSceneOptions po;
+      po.shape = {96, 96, 96};
+      po.radius_vox = 10.0;
+      po.blur = blur;
+      po.seed = seed;
+      auto scene = testing::MakePacking(po);
+      scene.render.imaging.noise = phantom::NoiseKind::kNone;
+      const VolumeF32 v = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, scene.render);
+      SegmentationOptions o;
+      o.refine.model_neighbours = true;
+      const auto res = SegmentScan(v, o);
+      const ParticleSet& det = res.scan.particles;
+      std::vector<int> hits(scene.particles.size(), 0);
+      double worst_c = 0.0, worst_r = 0.0, e2 = 0.0;
+      int n = 0;
+      for (std::int64_t k = 0; k < det.size(); ++k) {
+        const auto [t, d] = testing::NearestSphere(scene.particles, det.position_m[k]);
+        ASSERT_GE(t, 0);
+        ++hits[t];
+        if (det.flags[k] & (kParticlePoorFit | kParticleTouchesBorder)) continue;
+        worst_c = std::max(worst_c, d / 1e-6);
+        worst_r = std::max(worst_r, std::abs(det.radius_m[k] - scene.particles.radius_m[t]) / 1e-6);
+        e2 += std::pow(d / 1e-6, 2);
+        ++n;
+      }
+      std::printf("seed %u blur %.1f: %lld of %lld found, centre rms %.4f worst %.4f, radius worst %.4f voxel\n", seed,
+                  blur, static_cast<long long>(det.size()), static_cast<long long>(scene.particles.size()),
+                  std::sqrt(e2 / std::max(1, n)), worst_c, worst_r);
+      for (std::size_t t = 0; t < hits.size(); ++t) EXPECT_EQ(hits[t], 1) << "truth sphere " << t << ", seed " << seed;
+      // Measured worst centre / radius 0.006-0.055 / 0.005-0.040 voxel (before the floor: 0.013-0.096
+      // / 0.005-0.083; seed 2 failed at both blurs).
+      EXPECT_LT(worst_c, 0.07) << "seed " << seed << " blur " << blur;
+      EXPECT_LT(worst_r, 0.05) << "seed " << seed << " blur " << blur;
+      EXPECT_LT(std::sqrt(e2 / std::max(1, n)), 0.02) << "seed " << seed << " blur " << blur;
+    }
+  }
+}
+
 }  // namespace tomosinter
