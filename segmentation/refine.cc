@@ -579,14 +579,25 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
     for (std::size_t i = 0; i < n; ++i)
       if (st[i].weak) out[i].valid = false;
   }
-  // Duplicates (two candidates converged on one sphere): keep the one with more inlier profiles.
+  // Duplicates: two fits of which one has its centre inside the other sphere. Two candidates that
+  // converged on one sphere lie within a fraction of its radius; a candidate from a sphere's fat neck
+  // or lens whose fit did not converge stands as its profile fit inside the sphere (the noise-free
+  // render of the bundled sample, scan 4: a radius-9 fit 8.5 voxels from the centre of a radius-14
+  // sphere). Neither is a particle of a sintered packing: a sphere whose centre lies inside another has
+  // lost more than half of itself to the overlap. Of the two, the one whose voxel fit converged (with
+  // modelled neighbours: not flagged poor fit), then the one with more inlier profiles, is kept.
+  const auto better = [&](const RefinedSphere& a, const RefinedSphere& b) {
+    const bool ga = !(a.flags & kParticlePoorFit), gb = !(b.flags & kParticlePoorFit);
+    if (ga != gb) return ga;
+    return a.num_profiles > b.num_profiles;
+  };
   for (std::size_t i = 0; i < n; ++i) {
     if (!out[i].valid) continue;
     for (std::size_t j = i + 1; j < n; ++j) {
       if (!out[j].valid) continue;
       const double dist = (out[i].centre_vox - out[j].centre_vox).norm();
-      if (dist < 0.5 * std::max(out[i].radius_vox, out[j].radius_vox)) {
-        if (out[j].num_profiles > out[i].num_profiles) {
+      if (dist < std::max(out[i].radius_vox, out[j].radius_vox)) {
+        if (better(out[j], out[i])) {
           out[i].valid = false;
           break;
         }

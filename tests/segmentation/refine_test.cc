@@ -146,5 +146,30 @@ TEST(SegmentationRefine, AutoDirectionsCapWithTheVoxelFit) {
   EXPECT_THROW(o.Check(), OptionError);
 }
 
+// A second candidate inside a sphere (from a fat neck or lens: seen on the noise-free render of the
+// bundled sample, a radius-9 fit standing 8.5 voxels from the centre of a radius-14 sphere) gives no
+// second particle: a fit whose centre lies inside another sphere is a duplicate, whatever its radius.
+TEST(SegmentationRefine, CandidateInsideASphereIsNoSecondParticle) {
+  const Vec3 c(30.2, 29.7, 30.4);
+  const double r = 14.0;
+  for (double off : {4.0, 8.5, 11.0}) {
+    for (double snr : {0.0, 10.0}) {
+      const VolumeF32 v = RenderSpheres({60, 60, 60}, {{c, r}}, 1.0, snr, 100, 200, 5);
+      GreyLevels g{100, 200, 150, 0, 0, "manual"};
+      RefineOptions o;
+      const std::vector<Candidate> cand{{c.array().round().matrix(), r - 0.7},
+                                        {(c + Vec3(off, 0.5, -0.3)).array().round().matrix(), 9.0}};
+      const auto out = RefineSpheres(v, cand, g, o, nullptr, nullptr);
+      int valid = 0;
+      for (const auto& s : out) {
+        if (!s.valid) continue;
+        ++valid;
+        EXPECT_LT((s.centre_vox - c).norm(), 0.1) << "offset " << off << " SNR " << snr;
+      }
+      EXPECT_EQ(valid, 1) << "offset " << off << " SNR " << snr;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace tomosinter
