@@ -16,6 +16,10 @@ namespace tomosinter {
 
 namespace {
 
+// Accuracy of the blurred-sphere grey-value model, as a fraction of the contrast: the floor of the
+// voxel noise the neck comparison assumes.
+constexpr double kModelAccuracy = 0.01;
+
 // 2 ln B at which the connected model is taken (Kass & Raftery 1995: "strong" evidence, posterior
 // odds >= 20 with equal priors).
 constexpr double kStrongEvidence = 6.0;
@@ -626,6 +630,12 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
   const double contrast = std::abs(levels.solid - levels.pore);
   if (!(noise.solid > 0.0)) noise.solid = levels.solid_sigma > 0 && contrast > 0 ? levels.solid_sigma / contrast : 0.1;
   if (!(noise.pore > 0.0)) noise.pore = levels.pore_sigma > 0 && contrast > 0 ? levels.pore_sigma / contrast : noise.solid;
+  // Floored at 1 % of the contrast, the accuracy of the blurred-sphere model the areas are compared
+  // with (as the voxel fit's scale): in noise-free or very clean data the voxel noise is the grey
+  // levels' quantisation, and the model's own mismatch then reads as strong evidence (the noise-free
+  // render of the bundled sample confirmed necks of a = 0.7-0.8 voxel across gaps of 0.07-1 voxel).
+  noise.solid = std::max(noise.solid, kModelAccuracy);
+  noise.pore = std::max(noise.pore, kModelAccuracy);
   const double noise_s2 = noise.solid * noise.solid, noise_p2 = noise.pore * noise.pore;
   const EdgeTable edge(s);
 #pragma omp parallel
