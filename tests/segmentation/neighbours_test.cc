@@ -40,6 +40,36 @@ testing::LatticeScene MakeCluster(double blur, double snr, unsigned seed) {
   return s;
 }
 
+// Detected spheres against the truth (voxel size 1 um): hits per truth sphere (its nearest detection),
+// detections with no truth sphere, and over the detections not flagged (poor fit, cut by a face) the
+// worst and RMS centre error and the worst radius error, in voxels.
+struct FitErrors {
+  std::vector<int> hits;
+  int unmatched = 0;
+  double worst_centre = 0.0, rms_centre = 0.0, worst_radius = 0.0;
+};
+FitErrors CompareWithTruth(const ParticleSet& truth, const ParticleSet& det) {
+  FitErrors e;
+  e.hits.assign(truth.size(), 0);
+  double e2 = 0.0;
+  int n = 0;
+  for (std::int64_t k = 0; k < det.size(); ++k) {
+    const auto [t, d] = testing::NearestSphere(truth, det.position_m[k]);
+    if (t < 0) {
+      ++e.unmatched;
+      continue;
+    }
+    ++e.hits[t];
+    if (det.flags[k] & (kParticlePoorFit | kParticleTouchesBorder)) continue;
+    e.worst_centre = std::max(e.worst_centre, d / 1e-6);
+    e.worst_radius = std::max(e.worst_radius, std::abs(det.radius_m[k] - truth.radius_m[t]) / 1e-6);
+    e2 += std::pow(d / 1e-6, 2);
+    ++n;
+  }
+  e.rms_centre = std::sqrt(e2 / std::max(1, n));
+  return e;
+}
+
 TEST(SegmentationNeighbours, CentralSphereOfADenseClusterIsFitted) {
   double e_c = 0.0, e_r = 0.0;
   int n = 0;
@@ -84,25 +114,15 @@ TEST(SegmentationNeighbours, BlurredPackingIsFoundWholeAndOffSpheresAreFlagged) 
     const auto res = SegmentScan(v, o);
     const ParticleSet& det = res.scan.particles;
     EXPECT_EQ(det.size(), scene.particles.size()) << "SNR " << snr;
-    std::vector<int> hits(scene.particles.size(), 0);
-    double worst = 0.0, e2 = 0.0;
-    int n = 0;
-    for (std::int64_t k = 0; k < det.size(); ++k) {
-      const auto [t, d] = testing::NearestSphere(scene.particles, det.position_m[k]);
-      ASSERT_GE(t, 0);
-      ++hits[t];
-      if (det.flags[k] & (kParticlePoorFit | kParticleTouchesBorder)) continue;
-      worst = std::max(worst, d / 1e-6);
-      e2 += std::pow(d / 1e-6, 2);
-      ++n;
-    }
-    for (std::size_t t = 0; t < hits.size(); ++t) EXPECT_EQ(hits[t], 1) << "truth sphere " << t << " at SNR " << snr;
-    EXPECT_LT(worst, 0.5) << "SNR " << snr;
+    const FitErrors e = CompareWithTruth(scene.particles, det);
+    EXPECT_EQ(e.unmatched, 0) << "SNR " << snr;
+    for (std::size_t t = 0; t < e.hits.size(); ++t) EXPECT_EQ(e.hits[t], 1) << "truth sphere " << t << " at SNR " << snr;
+    EXPECT_LT(e.worst_centre, 0.5) << "SNR " << snr;
     // Measured RMS (unflagged, not cut by a face): 0.097 / 0.058 / 0.036 voxel at SNR 5 / 10 / 20
     // (worst 0.21 / 0.15 / 0.09). The 0.05 at SNR 10 is not met at blur 1.5 here; the bound
     // guards the improvement (0.224 before, with the one 2.1-voxel outlier).
     if (snr == 10.0) {
-      EXPECT_LT(std::sqrt(e2 / n), 0.08);
+      EXPECT_LT(e.rms_centre, 0.08);
     }
   }
 }
@@ -168,7 +188,6 @@ TEST(SegmentationNeighbours, MarkerCountIsChecked) {
   EXPECT_THROW(o.Check(), OptionError);
 }
 
-}  // namespace
 // Noise-free sintered packings (6-10 necks per sphere, two marker holes each): every sphere is found
 // once and, where the voxel fit converged (not flagged) and the sphere is not cut by a face, its centre
 // and radius are within a few hundredths of a voxel. On the noise-free render of the bundled sample the
@@ -190,31 +209,20 @@ TEST(SegmentationNeighbours, NoiseFreePackingIsFittedToHundredthsOfAVoxel) {
       SegmentationOptions o;
       o.refine.model_neighbours = true;
       const auto res = SegmentScan(v, o);
-      const ParticleSet& det = res.scan.particles;
-      std::vector<int> hits(scene.particles.size(), 0);
-      double worst_c = 0.0, worst_r = 0.0, e2 = 0.0;
-      int n = 0;
-      for (std::int64_t k = 0; k < det.size(); ++k) {
-        const auto [t, d] = testing::NearestSphere(scene.particles, det.position_m[k]);
-        ASSERT_GE(t, 0);
-        ++hits[t];
-        if (det.flags[k] & (kParticlePoorFit | kParticleTouchesBorder)) continue;
-        worst_c = std::max(worst_c, d / 1e-6);
-        worst_r = std::max(worst_r, std::abs(det.radius_m[k] - scene.particles.radius_m[t]) / 1e-6);
-        e2 += std::pow(d / 1e-6, 2);
-        ++n;
-      }
+      const FitErrors e = CompareWithTruth(scene.particles, res.scan.particles);
       std::printf("seed %u blur %.1f: %lld of %lld found, centre rms %.4f worst %.4f, radius worst %.4f voxel\n", seed,
-                  blur, static_cast<long long>(det.size()), static_cast<long long>(scene.particles.size()),
-                  std::sqrt(e2 / std::max(1, n)), worst_c, worst_r);
-      for (std::size_t t = 0; t < hits.size(); ++t) EXPECT_EQ(hits[t], 1) << "truth sphere " << t << ", seed " << seed;
+                  blur, static_cast<long long>(res.scan.particles.size()), static_cast<long long>(scene.particles.size()),
+                  e.rms_centre, e.worst_centre, e.worst_radius);
+      EXPECT_EQ(e.unmatched, 0) << "seed " << seed << " blur " << blur;
+      for (std::size_t t = 0; t < e.hits.size(); ++t) EXPECT_EQ(e.hits[t], 1) << "truth sphere " << t << ", seed " << seed;
       // Measured worst centre / radius 0.006-0.055 / 0.005-0.040 voxel (before the floor: 0.013-0.096
       // / 0.005-0.083; seed 2 failed at both blurs).
-      EXPECT_LT(worst_c, 0.07) << "seed " << seed << " blur " << blur;
-      EXPECT_LT(worst_r, 0.05) << "seed " << seed << " blur " << blur;
-      EXPECT_LT(std::sqrt(e2 / std::max(1, n)), 0.02) << "seed " << seed << " blur " << blur;
+      EXPECT_LT(e.worst_centre, 0.07) << "seed " << seed << " blur " << blur;
+      EXPECT_LT(e.worst_radius, 0.05) << "seed " << seed << " blur " << blur;
+      EXPECT_LT(e.rms_centre, 0.02) << "seed " << seed << " blur " << blur;
     }
   }
 }
 
+}  // namespace
 }  // namespace tomosinter
