@@ -94,6 +94,9 @@ void AddSegmentCommand(CLI::App& app, const GlobalFlags& flags, Action* action) 
                        static_cast<long long>(sc.contacts.size()) - ambiguous, ambiguous, sc.density_voxels,
                        sc.coordination_all);
         }
+        // Warnings (clipped data, too few pore voxels, no two-phase contrast, ...) also when quiet:
+        // they say where the numbers above are not to be trusted.
+        for (const std::string& w : s.summary.warnings) std::fprintf(stderr, "scan %zu: warning: %s\n", k, w.c_str());
       };
       RunSegmentation(*in, reporter.Callback(), on_scan, &options_toml);
       reporter.Finish();

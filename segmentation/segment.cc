@@ -7,6 +7,9 @@
 #include <cmath>
 #include <sstream>
 #include <ctime>
+#include <limits>
+#include <type_traits>
+#include <utility>
 
 #include "core/measure.h"
 #include "segmentation/candidates.h"
@@ -164,6 +167,47 @@ GreyLevels LevelsFromSpheres(const Volume<T>& v, const std::vector<SphereVox>& s
   return g;
 }
 
+// Voxels at an integer data type's lowest or highest value (clipped by the detector or by the
+// conversion to the type): {at the lowest, at the highest}; none for floating-point data.
+template <typename T>
+std::pair<std::int64_t, std::int64_t> CountAtTypeLimits(const Volume<T>& v) {
+  if constexpr (!std::is_integral_v<T>) {
+    return {0, 0};
+  } else {
+    const T lo = std::numeric_limits<T>::lowest(), hi = std::numeric_limits<T>::max();
+    const T* d = v.data();
+    const std::int64_t n = v.size();
+    std::int64_t at_lo = 0, at_hi = 0;
+#pragma omp parallel for reduction(+ : at_lo, at_hi) schedule(static)
+    for (std::int64_t i = 0; i < n; ++i) {
+      at_lo += d[i] == lo;
+      at_hi += d[i] == hi;
+    }
+    return {at_lo, at_hi};
+  }
+}
+
+// A warning when more than 0.1 % of the voxels sit at a limit of the data type: the noise of the
+// phase next to it is cut off there, which biases that phase's grey level (its mean) and the density
+// from grey levels; seen on a 16-bit phantom whose pore level (3,000) lay 0.8 noise sigmas above 0 (SNR
+// 5): a fifth of the pore voxels at 0, the pore level 3,429, the density 0.003-0.004 low.
+template <typename T>
+void WarnIfClipped(const Volume<T>& v, std::vector<std::string>* warnings) {
+  const auto [at_lo, at_hi] = CountAtTypeLimits(v);
+  const double n = static_cast<double>(std::max<std::int64_t>(1, v.size()));
+  for (const auto& [count, value] : {std::pair<std::int64_t, double>{at_lo, static_cast<double>(std::numeric_limits<T>::lowest())},
+                                     std::pair<std::int64_t, double>{at_hi, static_cast<double>(std::numeric_limits<T>::max())}}) {
+    if (count <= 0.001 * n) continue;
+    std::ostringstream os;
+    os.precision(3);
+    os << 100.0 * count / n << " % of the voxels are at the data type's limit " << value
+       << " (clipped): the grey level of the phase whose noise reaches it and the density from grey levels are "
+          "biased (the particle density density_particles is not); acquire or convert with an offset that keeps "
+          "the noise inside the range";
+    warnings->push_back(os.str());
+  }
+}
+
 template <typename T>
 SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o, const ProgressCallback& progress,
                                 SegmentationResult result) {
@@ -179,6 +223,7 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
   // Grey levels.
   StageTimer t0;
   sum.histogram = ComputeHistogramOf(v, o.grey.histogram_bins);
+  WarnIfClipped(v, &sum.warnings);
   bool two_phase = true;
   try {
     sum.grey_histogram = EstimateGreyLevels(sum.histogram, o.grey);

@@ -1,4 +1,5 @@
 // Degenerate inputs, options, and the pre-processing pieces.
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <limits>
@@ -297,6 +298,24 @@ TEST(SegmentationFilters, RingSuppressionRemovesARing) {
   double mx = 0;
   for (float x : v.span()) mx = std::max(mx, std::abs(static_cast<double>(x)));
   EXPECT_LT(mx, 0.25);
+}
+
+// 16-bit data whose pore noise reaches 0 (clipped) get a warning that names the share and the limit;
+// the same scan with an offset that keeps the noise in range gets none, and both still find the sphere.
+TEST(SegmentationCases, ClippedIntegerDataAreWarnedAbout) {
+  const Vec3 c(20.3, 21.7, 19.6);
+  const VolumeF32 f = RenderSpheres({40, 40, 40}, {{c, 9.0}}, 1.0, 10.0, 100.0, 200.0, 3);  // noise sigma 10
+  for (double offset : {-85.0, 1000.0}) {  // pore 15 (1.5 sigmas above 0: ~7 % of it clipped) or 1,100
+    VolumeU16 v(f.shape());
+    for (std::int64_t i = 0; i < f.size(); ++i)
+      v.data()[i] = static_cast<std::uint16_t>(std::clamp(std::lround(f.data()[i] + offset), 0L, 65535L));
+    const auto res = SegmentScan(AnyVolume(v), SegmentationOptions{});
+    EXPECT_EQ(res.scan.particles.size(), 1) << "offset " << offset;
+    bool warned = false;
+    for (const std::string& w : res.summary.warnings)
+      if (w.find("at the data type's limit 0 (clipped)") != std::string::npos) warned = true;
+    EXPECT_EQ(warned, offset < 0) << "offset " << offset;
+  }
 }
 
 }  // namespace
