@@ -397,42 +397,69 @@ std::int64_t FillSmallHoles(Volume<std::uint8_t>& mask, std::int64_t max_voxels,
   return filled;
 }
 
+// Ring profile per group of slices: for each voxel, its grey value less the median of the values on
+// its own radial line within +-median_width/2 voxels (nearest voxels at radii r + k along the same
+// angle), a high-pass along the radius that keeps a ring (a step or a bump a few voxels wide) and
+// flattens the phases; then, per radius bin (half a voxel), the median of those residuals over the bin's
+// voxels. Rings are the same at every angle, the structure is not: a sphere's edge crosses a given
+// radius at a few angles only, so the median over the angle rejects it. The former profile, the mean
+// grey per radius less its running median over radius, read the packing's own radial structure as
+// rings: on the bundled sample (rings of 2 % of the contrast, 360 grey) a few tens of particles per
+// radius bin gave it ~1,400 grey of structure, and suppressing made the densities 0.003-0.004 and
+// the centre RMS 0.015 voxel worse.
 void SuppressRings(VolumeF32& v, const RingOptions& options) {
   if (v.empty()) return;
   const std::int64_t nx = v.nx(), ny = v.ny(), nz = v.nz();
   const double cx = options.centre_x_vox >= 0 ? options.centre_x_vox : 0.5 * (nx - 1);
   const double cy = options.centre_y_vox >= 0 ? options.centre_y_vox : 0.5 * (ny - 1);
   const double rmax = std::hypot(std::max(cx, nx - 1 - cx), std::max(cy, ny - 1 - cy));
-  const int nbins = static_cast<int>(std::ceil(rmax)) + 2;
+  // Radius bins of half a voxel: a ring one or two voxels wide is resolved.
+  constexpr double kBinsPerVoxel = 2.0;
+  const int nbins = static_cast<int>(std::ceil(kBinsPerVoxel * rmax)) + 2;
   const int half = options.median_width_vox / 2;
   for (std::int64_t z0 = 0; z0 < nz; z0 += options.slices_per_group) {
     const std::int64_t z1 = std::min<std::int64_t>(nz, z0 + options.slices_per_group);
-    std::vector<double> sum(nbins, 0.0), cnt(nbins, 0.0);
-    for (std::int64_t z = z0; z < z1; ++z)
+    // Residuals of the group's voxels, by radius bin (filled per slice, in slice order).
+    std::vector<std::vector<std::vector<float>>> per_slice(static_cast<std::size_t>(z1 - z0));
+#pragma omp parallel for schedule(dynamic, 1)
+    for (std::int64_t z = z0; z < z1; ++z) {
+      auto& bins = per_slice[z - z0];
+      bins.assign(nbins, {});
+      const float* s = &v(0, 0, z);
+      std::vector<float> w(2 * half + 1);
       for (std::int64_t y = 0; y < ny; ++y)
         for (std::int64_t x = 0; x < nx; ++x) {
-          const int b = static_cast<int>(std::lround(std::hypot(x - cx, y - cy)));
-          const float g = v(x, y, z);
+          const float g = s[x + nx * y];
           if (!std::isfinite(g)) continue;
-          sum[b] += g;
-          cnt[b] += 1.0;
+          const double dx = x - cx, dy = y - cy, r = std::hypot(dx, dy);
+          const double ux = r > 0.5 ? dx / r : 1.0, uy = r > 0.5 ? dy / r : 0.0;
+          std::size_t m = 0;
+          for (int k = -half; k <= half; ++k) {
+            if (r + k < 0.0) continue;
+            const std::int64_t sx = std::lround(cx + (r + k) * ux), sy = std::lround(cy + (r + k) * uy);
+            if (sx < 0 || sx >= nx || sy < 0 || sy >= ny) continue;
+            const float q = s[sx + nx * sy];
+            if (std::isfinite(q)) w[m++] = q;
+          }
+          if (m < 3) continue;
+          std::nth_element(w.begin(), w.begin() + m / 2, w.begin() + m);
+          bins[static_cast<std::size_t>(std::lround(kBinsPerVoxel * r))].push_back(g - w[m / 2]);
         }
-    std::vector<double> mean(nbins, 0.0), ring(nbins, 0.0);
-    for (int b = 0; b < nbins; ++b) mean[b] = cnt[b] > 0 ? sum[b] / cnt[b] : 0.0;
-    std::vector<double> window;
+    }
+    std::vector<double> ring(nbins, 0.0);
+    std::vector<float> all;
     for (int b = 0; b < nbins; ++b) {
-      window.clear();
-      for (int j = std::max(0, b - half); j <= std::min(nbins - 1, b + half); ++j)
-        if (cnt[j] > 0) window.push_back(mean[j]);
-      if (window.empty() || cnt[b] <= 0) continue;
-      std::nth_element(window.begin(), window.begin() + window.size() / 2, window.end());
-      ring[b] = mean[b] - window[window.size() / 2];
+      all.clear();
+      for (const auto& bins : per_slice) all.insert(all.end(), bins[b].begin(), bins[b].end());
+      if (all.size() < 8) continue;
+      std::nth_element(all.begin(), all.begin() + all.size() / 2, all.end());
+      ring[b] = all[all.size() / 2];
     }
 #pragma omp parallel for schedule(static)
     for (std::int64_t z = z0; z < z1; ++z)
       for (std::int64_t y = 0; y < ny; ++y)
         for (std::int64_t x = 0; x < nx; ++x) {
-          const double r = std::hypot(x - cx, y - cy);
+          const double r = kBinsPerVoxel * std::hypot(x - cx, y - cy);
           const int b = std::min(nbins - 2, static_cast<int>(r));
           const double t = r - b;
           v(x, y, z) -= static_cast<float>((1.0 - t) * ring[b] + t * ring[b + 1]);

@@ -2,6 +2,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <random>
 
@@ -316,6 +317,51 @@ TEST(SegmentationCases, ClippedIntegerDataAreWarnedAbout) {
       if (w.find("at the data type's limit 0 (clipped)") != std::string::npos) warned = true;
     EXPECT_EQ(warned, offset < 0) << "offset " << offset;
   }
+}
+
+// Rings on a sphere packing: the suppression removes most of an added ring pattern and leaves the
+// spheres alone. The structure's own mean grey per radius is not smooth over a few radius bins (a
+// few spheres per bin), and a profile from that mean read it as rings (max change 4.4 % of the
+// contrast on the ring-free volume, against 1.8 % now).
+TEST(SegmentationFilters, RingSuppressionKeepsTheStructure) {
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<testing::TestSphere> spheres;
+  while (spheres.size() < 40) {
+    const Vec3 c(6 + 52 * u(rng), 6 + 52 * u(rng), 6 + 20 * u(rng));
+    const double r = 4.0 + 3.0 * u(rng);
+    bool ok = true;
+    for (const auto& o : spheres) ok = ok && (o.centre_vox - c).norm() > o.radius_vox + r + 0.5;
+    if (ok) spheres.push_back({c, r});
+  }
+  const VolumeF32 clean = RenderSpheres({64, 64, 32}, spheres, 1.0, 5.0, 100.0, 200.0, 9);
+  // Rings about the volume centre: bands ~1.5 voxels wide every 4 voxels of radius, of +-8 % of the
+  // contrast, alternating in sign.
+  auto ring = [](double x, double y) {
+    const double r = std::hypot(x - 31.5, y - 31.5);
+    double g = 0.0;
+    for (int k = 1; k <= 11; ++k) g += (k % 2 ? 8.0 : -8.0) * std::exp(-0.5 * std::pow((r - 4.0 * k) / 0.7, 2));
+    return g;
+  };
+  VolumeF32 ringed = clean;
+  for (std::int64_t z = 0; z < 32; ++z)
+    for (std::int64_t y = 0; y < 64; ++y)
+      for (std::int64_t x = 0; x < 64; ++x) ringed(x, y, z) += static_cast<float>(ring(x, y));
+  RingOptions o;
+  o.enabled = true;
+  VolumeF32 a = clean, b = ringed;
+  SuppressRings(a, o);
+  SuppressRings(b, o);
+  double change = 0.0, before = 0.0, after = 0.0;
+  for (std::int64_t i = 0; i < clean.size(); ++i) {
+    change = std::max(change, std::abs(static_cast<double>(a.data()[i]) - clean.data()[i]));
+    before += std::pow(static_cast<double>(ringed.data()[i]) - clean.data()[i], 2);
+    after += std::pow(static_cast<double>(b.data()[i]) - clean.data()[i], 2);
+  }
+  std::printf("ring-free: max change %.2f; rings RMS %.2f -> %.2f (contrast 100)\n", change,
+              std::sqrt(before / clean.size()), std::sqrt(after / clean.size()));
+  EXPECT_LT(change, 2.5);           // measured 1.8 (the mean-profile method: 4.4)
+  EXPECT_LT(after, 0.25 * before);  // the rings. RMS at least halved (measured 4.47 -> 1.92)
 }
 
 }  // namespace
