@@ -417,34 +417,51 @@ void SuppressRings(VolumeF32& v, const RingOptions& options) {
   constexpr double kBinsPerVoxel = 2.0;
   const int nbins = static_cast<int>(std::ceil(kBinsPerVoxel * rmax)) + 2;
   const int half = options.median_width_vox / 2;
+  std::vector<float> correction(static_cast<std::size_t>(nx * ny));
+  // Per (x, y), once: its radius bin and the in-slice offsets of its radial line's samples (-1 where
+  // the line leaves the slice): 4 (2 half + 2) bytes a pixel, 168 MB for 2048^2 at the default width.
+  const int width = 2 * half + 1;
+  std::vector<std::int32_t> bin_of(static_cast<std::size_t>(nx * ny));
+  std::vector<std::int32_t> line(static_cast<std::size_t>(nx * ny * width), -1);
+#pragma omp parallel for schedule(static)
+  for (std::int64_t y = 0; y < ny; ++y)
+    for (std::int64_t x = 0; x < nx; ++x) {
+      const std::int64_t p = x + nx * y;
+      const double dx = x - cx, dy = y - cy, r = std::hypot(dx, dy);
+      const double ux = r > 0.5 ? dx / r : 1.0, uy = r > 0.5 ? dy / r : 0.0;
+      bin_of[p] = static_cast<std::int32_t>(std::lround(kBinsPerVoxel * r));
+      for (int k = -half; k <= half; ++k) {
+        if (r + k < 0.0) continue;
+        const std::int64_t sx = std::lround(cx + (r + k) * ux), sy = std::lround(cy + (r + k) * uy);
+        if (sx >= 0 && sx < nx && sy >= 0 && sy < ny) line[p * width + k + half] = static_cast<std::int32_t>(sx + nx * sy);
+      }
+    }
   for (std::int64_t z0 = 0; z0 < nz; z0 += options.slices_per_group) {
     const std::int64_t z1 = std::min<std::int64_t>(nz, z0 + options.slices_per_group);
-    // Residuals of the group's voxels, by radius bin (filled per slice, in slice order).
-    std::vector<std::vector<std::vector<float>>> per_slice(static_cast<std::size_t>(z1 - z0));
+    // Residuals by radius bin, from at most kProfileSlices slices of the group spread evenly (filled
+    // per slice, in slice order): the median of a bin needs a few hundred voxels, a slice gives ~3 r
+    // of them per bin at radius r, and each residual costs a median of median_width samples.
+    constexpr std::int64_t kProfileSlices = 8;
+    const std::int64_t step = std::max<std::int64_t>(1, (z1 - z0) / kProfileSlices);
+    const std::int64_t used = (z1 - z0 + step - 1) / step;
+    std::vector<std::vector<std::vector<float>>> per_slice(static_cast<std::size_t>(used));
 #pragma omp parallel for schedule(dynamic, 1)
-    for (std::int64_t z = z0; z < z1; ++z) {
-      auto& bins = per_slice[z - z0];
+    for (std::int64_t u = 0; u < used; ++u) {
+      const std::int64_t z = z0 + u * step;
+      auto& bins = per_slice[u];
       bins.assign(nbins, {});
       const float* s = &v(0, 0, z);
-      std::vector<float> w(2 * half + 1);
-      for (std::int64_t y = 0; y < ny; ++y)
-        for (std::int64_t x = 0; x < nx; ++x) {
-          const float g = s[x + nx * y];
-          if (!std::isfinite(g)) continue;
-          const double dx = x - cx, dy = y - cy, r = std::hypot(dx, dy);
-          const double ux = r > 0.5 ? dx / r : 1.0, uy = r > 0.5 ? dy / r : 0.0;
-          std::size_t m = 0;
-          for (int k = -half; k <= half; ++k) {
-            if (r + k < 0.0) continue;
-            const std::int64_t sx = std::lround(cx + (r + k) * ux), sy = std::lround(cy + (r + k) * uy);
-            if (sx < 0 || sx >= nx || sy < 0 || sy >= ny) continue;
-            const float q = s[sx + nx * sy];
-            if (std::isfinite(q)) w[m++] = q;
-          }
-          if (m < 3) continue;
-          std::nth_element(w.begin(), w.begin() + m / 2, w.begin() + m);
-          bins[static_cast<std::size_t>(std::lround(kBinsPerVoxel * r))].push_back(g - w[m / 2]);
-        }
+      std::vector<float> w(static_cast<std::size_t>(width));
+      for (std::int64_t p = 0; p < nx * ny; ++p) {
+        const float g = s[p];
+        if (!std::isfinite(g)) continue;
+        std::size_t m = 0;
+        for (const std::int32_t* q = &line[p * width]; q != &line[p * width] + width; ++q)
+          if (*q >= 0 && std::isfinite(s[*q])) w[m++] = s[*q];
+        if (m < 3) continue;
+        std::nth_element(w.begin(), w.begin() + m / 2, w.begin() + m);
+        bins[static_cast<std::size_t>(bin_of[p])].push_back(g - w[m / 2]);
+      }
     }
     std::vector<double> ring(nbins, 0.0);
     std::vector<float> all;
@@ -455,15 +472,19 @@ void SuppressRings(VolumeF32& v, const RingOptions& options) {
       std::nth_element(all.begin(), all.begin() + all.size() / 2, all.end());
       ring[b] = all[all.size() / 2];
     }
+    // The profile at every (x, y) once, then subtracted from each slice of the group.
+    for (std::int64_t y = 0; y < ny; ++y)
+      for (std::int64_t x = 0; x < nx; ++x) {
+        const double r = kBinsPerVoxel * std::hypot(x - cx, y - cy);
+        const int b = std::min(nbins - 2, static_cast<int>(r));
+        const double t = r - b;
+        correction[x + nx * y] = static_cast<float>((1.0 - t) * ring[b] + t * ring[b + 1]);
+      }
 #pragma omp parallel for schedule(static)
-    for (std::int64_t z = z0; z < z1; ++z)
-      for (std::int64_t y = 0; y < ny; ++y)
-        for (std::int64_t x = 0; x < nx; ++x) {
-          const double r = kBinsPerVoxel * std::hypot(x - cx, y - cy);
-          const int b = std::min(nbins - 2, static_cast<int>(r));
-          const double t = r - b;
-          v(x, y, z) -= static_cast<float>((1.0 - t) * ring[b] + t * ring[b + 1]);
-        }
+    for (std::int64_t z = z0; z < z1; ++z) {
+      float* s = &v(0, 0, z);
+      for (std::int64_t p = 0; p < nx * ny; ++p) s[p] -= correction[p];
+    }
   }
 }
 
