@@ -19,7 +19,7 @@ namespace {
 // 8/16-bit data: one pass counting every raw value, then the bins from the value counts (the same
 // bins as the per-voxel path, without a second pass over the volume).
 template <typename T>
-Histogram IntegerHistogram(const Volume<T>& v, int bins) {
+Histogram IntegerHistogram(const Volume<T>& v, int bins, double exclude) {
   Histogram h;
   constexpr std::size_t kValues = std::size_t{1} << (8 * sizeof(T));
   std::vector<std::int64_t> raw(kValues, 0);
@@ -33,6 +33,8 @@ Histogram IntegerHistogram(const Volume<T>& v, int bins) {
 #pragma omp critical
     for (std::size_t x = 0; x < kValues; ++x) raw[x] += local[x];
   }
+  if (exclude >= 0.0 && exclude < static_cast<double>(kValues) && exclude == std::floor(exclude))
+    raw[static_cast<std::size_t>(exclude)] = 0;
   std::size_t first = 0, last = kValues;
   while (first < kValues && raw[first] == 0) ++first;
   while (last > first && raw[last - 1] == 0) --last;
@@ -57,8 +59,8 @@ Histogram IntegerHistogram(const Volume<T>& v, int bins) {
 }  // namespace
 
 template <typename T>
-Histogram ComputeHistogramOf(const Volume<T>& v, int bins) {
-  if constexpr (std::is_integral_v<T> && sizeof(T) <= 2) return IntegerHistogram(v, bins);
+Histogram ComputeHistogramOf(const Volume<T>& v, int bins, double exclude) {
+  if constexpr (std::is_integral_v<T> && sizeof(T) <= 2) return IntegerHistogram(v, bins, exclude);
   Histogram h;
   double mn = std::numeric_limits<double>::infinity(), mx = -mn;
   const T* d = v.data();
@@ -66,7 +68,7 @@ Histogram ComputeHistogramOf(const Volume<T>& v, int bins) {
 #pragma omp parallel for reduction(min : mn) reduction(max : mx) schedule(static)
   for (std::int64_t i = 0; i < n; ++i) {
     const double x = static_cast<double>(d[i]);
-    if (!std::isfinite(x)) continue;
+    if (!std::isfinite(x) || x == exclude) continue;
     mn = std::min(mn, x);
     mx = std::max(mx, x);
   }
@@ -94,7 +96,7 @@ Histogram ComputeHistogramOf(const Volume<T>& v, int bins) {
 #pragma omp for schedule(static) nowait
     for (std::int64_t i = 0; i < n; ++i) {
       const double x = static_cast<double>(d[i]);
-      if (!std::isfinite(x)) continue;
+      if (!std::isfinite(x) || x == exclude) continue;
       const std::int64_t b = std::clamp<std::int64_t>(static_cast<std::int64_t>((x - h.lo) * scale), 0, nb - 1);
       local[b] += 1.0;
     }
@@ -103,9 +105,9 @@ Histogram ComputeHistogramOf(const Volume<T>& v, int bins) {
   }
   return h;
 }
-template Histogram ComputeHistogramOf(const Volume<std::uint8_t>&, int);
-template Histogram ComputeHistogramOf(const Volume<std::uint16_t>&, int);
-template Histogram ComputeHistogramOf(const Volume<float>&, int);
+template Histogram ComputeHistogramOf(const Volume<std::uint8_t>&, int, double);
+template Histogram ComputeHistogramOf(const Volume<std::uint16_t>&, int, double);
+template Histogram ComputeHistogramOf(const Volume<float>&, int, double);
 
 Histogram ComputeHistogram(const AnyVolume& v, int bins) {
   return std::visit([bins](const auto& vol) { return ComputeHistogramOf(vol, bins); }, v);

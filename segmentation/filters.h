@@ -4,6 +4,7 @@
 
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -21,8 +22,9 @@ struct Histogram {
   double Total() const;
 };
 Histogram ComputeHistogram(const AnyVolume& v, int bins);
+// `exclude` (not NaN): voxels of exactly that value are left out (a field-of-view mask).
 template <typename T>
-Histogram ComputeHistogramOf(const Volume<T>& v, int bins);
+Histogram ComputeHistogramOf(const Volume<T>& v, int bins, double exclude = std::numeric_limits<double>::quiet_NaN());
 
 // Otsu threshold (maximum between-class variance), a grey value.
 double OtsuThreshold(const Histogram& h);

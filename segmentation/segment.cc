@@ -3,6 +3,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <sstream>
@@ -167,45 +168,84 @@ GreyLevels LevelsFromSpheres(const Volume<T>& v, const std::vector<SphereVox>& s
   return g;
 }
 
-// Voxels at an integer data type's lowest or highest value (clipped by the detector or by the
-// conversion to the type): {at the lowest, at the highest}; none for floating-point data.
+// Voxels at an integer data type's lowest or highest value: how many, and how many of them have
+// their +x neighbour at the same value (a run: a mask, e.g. the corners outside a reconstruction's
+// field of view set to 0, has nearly all of them in runs; clipped noise, independent per voxel, about
+// as many as the clipped share). Floating-point data: the voxels at exactly 0 (a mask only).
+struct AtLimit {
+  std::int64_t count = 0, in_runs = 0;
+  double value = 0.0;
+};
 template <typename T>
-std::pair<std::int64_t, std::int64_t> CountAtTypeLimits(const Volume<T>& v) {
+std::array<AtLimit, 2> CountAtTypeLimits(const Volume<T>& v) {
+  std::array<AtLimit, 2> out;
   if constexpr (!std::is_integral_v<T>) {
-    return {0, 0};
+    // Floating-point data have no limit to clip at, but a mask is usually exactly 0.
+    const T* d = v.data();
+    const std::int64_t nx = v.nx(), rows = v.ny() * v.nz();
+    std::int64_t at = 0, run = 0;
+#pragma omp parallel for reduction(+ : at, run) schedule(static)
+    for (std::int64_t r = 0; r < rows; ++r) {
+      const T* row = d + r * nx;
+      for (std::int64_t x = 0; x < nx; ++x)
+        if (row[x] == T(0)) ++at, run += x + 1 < nx && row[x + 1] == T(0);
+    }
+    out[0].count = at, out[0].in_runs = run;
   } else {
     const T lo = std::numeric_limits<T>::lowest(), hi = std::numeric_limits<T>::max();
+    out[0].value = static_cast<double>(lo);
+    out[1].value = static_cast<double>(hi);
     const T* d = v.data();
-    const std::int64_t n = v.size();
-    std::int64_t at_lo = 0, at_hi = 0;
-#pragma omp parallel for reduction(+ : at_lo, at_hi) schedule(static)
-    for (std::int64_t i = 0; i < n; ++i) {
-      at_lo += d[i] == lo;
-      at_hi += d[i] == hi;
+    const std::int64_t nx = v.nx(), rows = v.ny() * v.nz();
+    std::int64_t at_lo = 0, at_hi = 0, run_lo = 0, run_hi = 0;
+#pragma omp parallel for reduction(+ : at_lo, at_hi, run_lo, run_hi) schedule(static)
+    for (std::int64_t r = 0; r < rows; ++r) {
+      const T* row = d + r * nx;
+      for (std::int64_t x = 0; x < nx; ++x) {
+        const bool next = x + 1 < nx;
+        if (row[x] == lo) ++at_lo, run_lo += next && row[x + 1] == lo;
+        if (row[x] == hi) ++at_hi, run_hi += next && row[x + 1] == hi;
+      }
     }
-    return {at_lo, at_hi};
+    out[0].count = at_lo, out[0].in_runs = run_lo;
+    out[1].count = at_hi, out[1].in_runs = run_hi;
   }
+  return out;
 }
 
-// A warning when more than 0.1 % of the voxels sit at a limit of the data type: the noise of the
-// phase next to it is cut off there, which biases that phase's grey level (its mean) and the density
-// from grey levels; seen on a 16-bit phantom whose pore level (3,000) lay 0.8 noise sigmas above 0 (SNR
-// 5): a fifth of the pore voxels at 0, the pore level 3,429, the density 0.003-0.004 low.
+// A warning when more than 0.1 % of the voxels sit at a limit of the data type.
+// - Scattered (clipped noise): the noise of the phase next to the limit is cut off, which biases that
+//   phase's grey level (its mean) and the density from grey levels; seen on a 16-bit phantom whose
+//   pore level (3,000) lay 0.8 noise sigmas above 0 (SNR 5): a fifth of the pore voxels at 0, the pore
+//   level 3,429, the density 0.003-0.004 low.
+// - In runs (more than half of them beside another, e.g. a field-of-view mask): those voxels are not
+//   a phase but enter the histogram and the grey-level density as data.
+// Returns the mask's value (NaN when there is none): it is left out of the grey-level histogram and of
+// the grey-level density.
 template <typename T>
-void WarnIfClipped(const Volume<T>& v, std::vector<std::string>* warnings) {
-  const auto [at_lo, at_hi] = CountAtTypeLimits(v);
+double CheckTypeLimits(const Volume<T>& v, std::vector<std::string>* warnings) {
   const double n = static_cast<double>(std::max<std::int64_t>(1, v.size()));
-  for (const auto& [count, value] : {std::pair<std::int64_t, double>{at_lo, static_cast<double>(std::numeric_limits<T>::lowest())},
-                                     std::pair<std::int64_t, double>{at_hi, static_cast<double>(std::numeric_limits<T>::max())}}) {
-    if (count <= 0.001 * n) continue;
+  double mask = std::numeric_limits<double>::quiet_NaN();
+  for (const AtLimit& a : CountAtTypeLimits(v)) {
+    if (a.count <= 0.001 * n) continue;
+    const bool is_mask = a.in_runs > 0.5 * a.count;
+    if (!std::is_integral_v<T> && !is_mask) continue;  // zeros in float data: only a mask is news
     std::ostringstream os;
     os.precision(3);
-    os << 100.0 * count / n << " % of the voxels are at the data type's limit " << value
-       << " (clipped): the grey level of the phase whose noise reaches it and the density from grey levels are "
-          "biased (the particle density density_particles is not); acquire or convert with an offset that keeps "
-          "the noise inside the range";
+    os << 100.0 * a.count / n << " % of the voxels are at the data type's limit " << a.value;
+    if (is_mask) {
+      os << " in contiguous regions (a mask, e.g. outside the reconstructed field of view?): left out of the "
+            "grey-level histogram and of the density from grey levels, but not of the particle density; keep "
+            "segmentation.measure.roi_lo/roi_hi inside the field of view, or crop (segmentation.crop)";
+      if (std::isnan(mask)) mask = a.value;
+    } else {
+      os << " (clipped): the grey level of the phase whose noise reaches it and the density from grey levels "
+            "are biased (the particle density density_particles is not); acquire or convert with an offset "
+            "that keeps the noise inside the range";
+    }
     warnings->push_back(os.str());
   }
+  return mask;
 }
 
 template <typename T>
@@ -222,8 +262,8 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
   };
   // Grey levels.
   StageTimer t0;
-  sum.histogram = ComputeHistogramOf(v, o.grey.histogram_bins);
-  WarnIfClipped(v, &sum.warnings);
+  const double mask_value = CheckTypeLimits(v, &sum.warnings);
+  sum.histogram = ComputeHistogramOf(v, o.grey.histogram_bins, mask_value);
   bool two_phase = true;
   try {
     sum.grey_histogram = EstimateGreyLevels(sum.histogram, o.grey);
@@ -347,7 +387,7 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
       const T* row = v.data() + v.Index(0, y, z);
       for (std::int64_t x = lo[0]; x < hi[0]; ++x) {
         const double g = static_cast<double>(row[x]);
-        if (std::isfinite(g)) gsum += g, ++gcount;
+        if (std::isfinite(g) && g != mask_value) gsum += g, ++gcount;
       }
     }
   if (gcount > 0) scan.density_voxels = (gsum / gcount - sum.grey.pore) / (sum.grey.solid - sum.grey.pore);

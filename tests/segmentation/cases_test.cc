@@ -302,7 +302,8 @@ TEST(SegmentationFilters, RingSuppressionRemovesARing) {
 }
 
 // 16-bit data whose pore noise reaches 0 (clipped) get a warning that names the share and the limit;
-// the same scan with an offset that keeps the noise in range gets none, and both still find the sphere.
+// the same scan with an offset that keeps the noise in range gets none, and both still find the sphere;
+// a field-of-view mask at 0 gets its own warning.
 TEST(SegmentationCases, ClippedIntegerDataAreWarnedAbout) {
   const Vec3 c(20.3, 21.7, 19.6);
   const VolumeF32 f = RenderSpheres({40, 40, 40}, {{c, 9.0}}, 1.0, 10.0, 100.0, 200.0, 3);  // noise sigma 10
@@ -317,6 +318,24 @@ TEST(SegmentationCases, ClippedIntegerDataAreWarnedAbout) {
       if (w.find("at the data type's limit 0 (clipped)") != std::string::npos) warned = true;
     EXPECT_EQ(warned, offset < 0) << "offset " << offset;
   }
+  // A field-of-view mask (the corners outside the reconstruction's circle at 0, noise far from 0) is
+  // named as a mask, not as clipping, and the sphere is still found.
+  VolumeU16 v(f.shape());
+  for (std::int64_t z = 0; z < 40; ++z)
+    for (std::int64_t y = 0; y < 40; ++y)
+      for (std::int64_t x = 0; x < 40; ++x) {
+        const bool outside = std::hypot(x - 19.5, y - 19.5) > 19.5;
+        v(x, y, z) = outside ? 0 : static_cast<std::uint16_t>(std::lround(f(x, y, z) + 1000.0));
+      }
+  const auto res = SegmentScan(AnyVolume(v), SegmentationOptions{});
+  EXPECT_EQ(res.scan.particles.size(), 1);
+  bool mask = false, clipped = false;
+  for (const std::string& w : res.summary.warnings) {
+    mask = mask || w.find("in contiguous regions (a mask") != std::string::npos;
+    clipped = clipped || w.find("(clipped)") != std::string::npos;
+  }
+  EXPECT_TRUE(mask);
+  EXPECT_FALSE(clipped);
 }
 
 // Rings on a sphere packing: the suppression removes most of an added ring pattern and leaves the
