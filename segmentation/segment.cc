@@ -99,7 +99,8 @@ double TrimmedMean(std::vector<float>& v) {
 
 // Pure-phase levels from voxels deep inside the fitted spheres and far from all of them.
 template <typename T>
-GreyLevels LevelsFromSpheres(const Volume<T>& v, const std::vector<SphereVox>& s, double sigma,
+// Voxels of value `mask` (a field-of-view mask, CheckTypeLimits; NaN: none) are left out.
+GreyLevels LevelsFromSpheres(const Volume<T>& v, const std::vector<SphereVox>& s, double sigma, double mask,
                              const GreyLevels& start, std::vector<std::string>* warnings) {
   GreyLevels g = start;
   const double margin = 3.0 * sigma + 1.5;
@@ -117,7 +118,8 @@ GreyLevels LevelsFromSpheres(const Volume<T>& v, const std::vector<SphereVox>& s
     for (std::int64_t z = std::max<std::int64_t>(0, lo.z()); z <= std::min<std::int64_t>(v.nz() - 1, hi.z()); z += stride)
       for (std::int64_t y = std::max<std::int64_t>(0, lo.y()); y <= std::min<std::int64_t>(v.ny() - 1, hi.y()); y += stride)
         for (std::int64_t x = std::max<std::int64_t>(0, lo.x()); x <= std::min<std::int64_t>(v.nx() - 1, hi.x()); x += stride)
-          if ((Vec3(x, y, z) - p.centre_vox).squaredNorm() <= rc * rc) solid.push_back(static_cast<float>(v(x, y, z)));
+          if ((Vec3(x, y, z) - p.centre_vox).squaredNorm() <= rc * rc && static_cast<double>(v(x, y, z)) != mask)
+            solid.push_back(static_cast<float>(v(x, y, z)));
   }
   if (solid.size() >= 200) g.solid = TrimmedMean(solid);
   // Pore: voxels (on a grid capped at ~4e6 samples) more than `margin` outside every sphere.
@@ -155,7 +157,7 @@ GreyLevels LevelsFromSpheres(const Volume<T>& v, const std::vector<SphereVox>& s
                 }
               }
             }
-        if (!near) pore.push_back(static_cast<float>(v(x, y, z)));
+        if (!near && static_cast<double>(v(x, y, z)) != mask) pore.push_back(static_cast<float>(v(x, y, z)));
       }
   if (pore.size() >= 500) {
     g.pore = TrimmedMean(pore);
@@ -232,7 +234,8 @@ double CheckTypeLimits(const Volume<T>& v, std::vector<std::string>* warnings) {
     if (!std::is_integral_v<T> && !is_mask) continue;  // zeros in float data: only a mask is news
     std::ostringstream os;
     os.precision(3);
-    os << 100.0 * a.count / n << " % of the voxels are at the data type's limit " << a.value;
+    os << 100.0 * a.count / n << " % of the voxels are "
+       << (std::is_integral_v<T> ? "at the data type's limit " : "exactly ") << a.value;
     if (is_mask) {
       os << " in contiguous regions (a mask, e.g. outside the reconstructed field of view?): left out of the "
             "grey-level histogram and of the density from grey levels, but not of the particle density; keep "
@@ -337,7 +340,7 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
   // Pure-phase levels.
   t0 = StageTimer();
   if (o.grey.refine_from_spheres && o.grey.method != "manual" && !spheres.empty())
-    sum.grey = LevelsFromSpheres(v, spheres, rs.edge_sigma_vox, sum.grey, &sum.warnings);
+    sum.grey = LevelsFromSpheres(v, spheres, rs.edge_sigma_vox, mask_value, sum.grey, &sum.warnings);
   t0.Stop(sum, "levels");
 
   // Contacts.

@@ -336,6 +336,19 @@ TEST(SegmentationCases, ClippedIntegerDataAreWarnedAbout) {
   }
   EXPECT_TRUE(mask);
   EXPECT_FALSE(clipped);
+  EXPECT_NEAR(res.summary.grey.pore, 1100.0, 3.0);
+  EXPECT_NEAR(res.summary.grey.solid, 1200.0, 3.0);
+  // Float data masked at exactly 0, two noise sigmas below the pore: the mask is not a phase, so the
+  // pore level stays the data's (100) instead of being pulled toward 0 (the trimmed mean keeps voxels
+  // within 4 sigmas).
+  VolumeF32 g = RenderSpheres({40, 40, 40}, {{c, 9.0}}, 1.0, 50.0, 100.0, 400.0, 5);
+  for (std::int64_t z = 0; z < 40; ++z)
+    for (std::int64_t y = 0; y < 40; ++y)
+      for (std::int64_t x = 0; x < 40; ++x)
+        if (std::hypot(x - 19.5, y - 19.5) > 19.5) g(x, y, z) = 0.0f;
+  const auto fres = SegmentScan(g, SegmentationOptions{});
+  EXPECT_EQ(fres.scan.particles.size(), 1);
+  EXPECT_NEAR(fres.summary.grey.pore, 100.0, 5.0);
 }
 
 // Rings on a sphere packing: the suppression removes most of an added ring pattern and leaves the
