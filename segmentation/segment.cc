@@ -246,7 +246,7 @@ double CheckTypeLimits(const Volume<T>& v, std::vector<std::string>* warnings) {
             "are biased (the particle density density_particles is not); acquire or convert with an offset "
             "that keeps the noise inside the range";
     }
-    warnings->push_back(os.str());
+    if (warnings) warnings->push_back(os.str());
   }
   return mask;
 }
@@ -427,7 +427,9 @@ SegmentationOptions ResolvePolarity(const Volume<T>& v, const SegmentationOption
     sum.polarity_source = "auto";
     GreyLevels g;
     try {
-      g = EstimateGreyLevels(ComputeHistogramOf(v, o.grey.histogram_bins), r.grey);
+      // Without a field-of-view mask (its warning comes from the grey-level step).
+      const double mask = CheckTypeLimits(v, nullptr);
+      g = EstimateGreyLevels(ComputeHistogramOf(v, o.grey.histogram_bins, mask), r.grey);
     } catch (const InputError&) {
       sum.polarity_source = "auto: no two phases";  // reported by the grey-level step
     }
