@@ -97,9 +97,9 @@ double TrimmedMean(std::vector<float>& v) {
   return n > 0 ? sum / n : med;
 }
 
-// Pure-phase levels from voxels deep inside the fitted spheres and far from all of them.
+// Pure-phase levels from voxels deep inside the fitted spheres and far from all of them. Voxels of
+// value `mask` (a field-of-view mask, CheckTypeLimits; NaN: none) are left out.
 template <typename T>
-// Voxels of value `mask` (a field-of-view mask, CheckTypeLimits; NaN: none) are left out.
 GreyLevels LevelsFromSpheres(const Volume<T>& v, const std::vector<SphereVox>& s, double sigma, double mask,
                              const GreyLevels& start, std::vector<std::string>* warnings) {
   GreyLevels g = start;
@@ -180,38 +180,30 @@ struct AtLimit {
 };
 template <typename T>
 std::array<AtLimit, 2> CountAtTypeLimits(const Volume<T>& v) {
+  // Integers: the lowest and the highest value; floating point: 0 only (NaN never compares equal).
   std::array<AtLimit, 2> out;
-  if constexpr (!std::is_integral_v<T>) {
-    // Floating-point data have no limit to clip at, but a mask is usually exactly 0.
-    const T* d = v.data();
-    const std::int64_t nx = v.nx(), rows = v.ny() * v.nz();
-    std::int64_t at = 0, run = 0;
-#pragma omp parallel for reduction(+ : at, run) schedule(static)
-    for (std::int64_t r = 0; r < rows; ++r) {
-      const T* row = d + r * nx;
-      for (std::int64_t x = 0; x < nx; ++x)
-        if (row[x] == T(0)) ++at, run += x + 1 < nx && row[x + 1] == T(0);
-    }
-    out[0].count = at, out[0].in_runs = run;
+  if constexpr (std::is_integral_v<T>) {
+    out[0].value = static_cast<double>(std::numeric_limits<T>::lowest());
+    out[1].value = static_cast<double>(std::numeric_limits<T>::max());
   } else {
-    const T lo = std::numeric_limits<T>::lowest(), hi = std::numeric_limits<T>::max();
-    out[0].value = static_cast<double>(lo);
-    out[1].value = static_cast<double>(hi);
-    const T* d = v.data();
-    const std::int64_t nx = v.nx(), rows = v.ny() * v.nz();
-    std::int64_t at_lo = 0, at_hi = 0, run_lo = 0, run_hi = 0;
-#pragma omp parallel for reduction(+ : at_lo, at_hi, run_lo, run_hi) schedule(static)
-    for (std::int64_t r = 0; r < rows; ++r) {
-      const T* row = d + r * nx;
-      for (std::int64_t x = 0; x < nx; ++x) {
-        const bool next = x + 1 < nx;
-        if (row[x] == lo) ++at_lo, run_lo += next && row[x + 1] == lo;
-        if (row[x] == hi) ++at_hi, run_hi += next && row[x + 1] == hi;
-      }
-    }
-    out[0].count = at_lo, out[0].in_runs = run_lo;
-    out[1].count = at_hi, out[1].in_runs = run_hi;
+    out[1].value = std::numeric_limits<double>::quiet_NaN();
   }
+  const T lo = static_cast<T>(out[0].value);
+  const T hi = std::is_integral_v<T> ? static_cast<T>(out[1].value) : std::numeric_limits<T>::quiet_NaN();
+  const T* d = v.data();
+  const std::int64_t nx = v.nx(), rows = v.ny() * v.nz();
+  std::int64_t at_lo = 0, at_hi = 0, run_lo = 0, run_hi = 0;
+#pragma omp parallel for reduction(+ : at_lo, at_hi, run_lo, run_hi) schedule(static)
+  for (std::int64_t r = 0; r < rows; ++r) {
+    const T* row = d + r * nx;
+    for (std::int64_t x = 0; x < nx; ++x) {
+      const bool next = x + 1 < nx;
+      if (row[x] == lo) ++at_lo, run_lo += next && row[x + 1] == lo;
+      if (row[x] == hi) ++at_hi, run_hi += next && row[x + 1] == hi;
+    }
+  }
+  out[0].count = at_lo, out[0].in_runs = run_lo;
+  out[1].count = at_hi, out[1].in_runs = run_hi;
   return out;
 }
 

@@ -304,7 +304,7 @@ TEST(SegmentationFilters, RingSuppressionRemovesARing) {
 // 16-bit data whose pore noise reaches 0 (clipped) get a warning that names the share and the limit;
 // the same scan with an offset that keeps the noise in range gets none, and both still find the sphere;
 // a field-of-view mask at 0 gets its own warning.
-TEST(SegmentationCases, ClippedIntegerDataAreWarnedAbout) {
+TEST(SegmentationCases, ClippedDataAreWarnedAboutAndMasksLeftOut) {
   const Vec3 c(20.3, 21.7, 19.6);
   const VolumeF32 f = RenderSpheres({40, 40, 40}, {{c, 9.0}}, 1.0, 10.0, 100.0, 200.0, 3);  // noise sigma 10
   for (double offset : {-85.0, 1000.0}) {  // pore 15 (1.5 sigmas above 0: ~7 % of it clipped) or 1,100
