@@ -16,9 +16,12 @@
 //                                            seed 002's inverse opal (alumina, 1473 K) from the node
 //                                            density 0.62 to --until, implicit integrator
 //   dem_bench copper [--n 7600] [--cap S] [--tol T] [--voxel 2.1e-6] [--capture-voxels 0.5]
-//                    [--presinter-s 600] [--inflate F]
+//                    [--presinter-s 600] [--inflate F] [--save FILE] [--compare FILE]
 //                                            seed 003's copper scene (cylinder packing, mean diameter
-//                                            59.9 um) through its heating schedule, implicit
+//                                            59.9 um) through its heating schedule, implicit;
+//                                            --save writes the end state (densities at the frames,
+//                                            positions, orientations), --compare prints this run's
+//                                            differences from such a saved reference run
 // Common: --threads T (default 2).
 // The random packings are phantom/packing.h force-biased packings (periodic box or cylinder) simulated
 // with free boundaries; radii are scaled by kContactInflation so that near-touching pairs start as
@@ -454,6 +457,73 @@ ContactSet PreSinteredContacts(const ParticleSet& p, const Material& m, double c
   return c;
 }
 
+// The end of a run, for the error of a looser tolerance against a reference run (--save, --compare).
+struct FinalState {
+  std::vector<double> density;  // at the frames
+  std::vector<Vec3> position;
+  std::vector<Quat> orientation;
+  double mean_radius = 0.0;
+};
+FinalState FinalStateOf(const DemState& st, const Curve& density) {
+  FinalState f;
+  f.density = density.value;
+  f.position = st.position_m;
+  f.orientation = st.world_from_particle;
+  for (double r : st.radius_m) f.mean_radius += r / static_cast<double>(std::max<std::int64_t>(st.size(), 1));
+  return f;
+}
+void SaveFinalState(const std::string& path, const FinalState& f) {
+  std::FILE* out = std::fopen(path.c_str(), "w");
+  if (!out) {
+    std::fprintf(stderr, "dem_bench: cannot write %s\n", path.c_str());
+    std::exit(2);
+  }
+  std::fprintf(out, "%zu %zu %.17g\n", f.density.size(), f.position.size(), f.mean_radius);
+  for (double d : f.density) std::fprintf(out, "%.17g\n", d);
+  for (std::size_t k = 0; k < f.position.size(); ++k) {
+    const Vec3& x = f.position[k];
+    const Quat& q = f.orientation[k];
+    std::fprintf(out, "%.17g %.17g %.17g %.17g %.17g %.17g %.17g\n", x.x(), x.y(), x.z(), q.w(), q.x(), q.y(), q.z());
+  }
+  std::fclose(out);
+}
+// Prints the differences from the reference run saved in `path`: densities at the frames, positions
+// (in mean radii) and orientations (degrees, the angle of q_ref^-1 q) of every particle at the end.
+// The reference's own rotations (angle from the start, which is the identity) give the scale.
+void CompareFinalState(const std::string& path, const FinalState& f) {
+  std::FILE* in = std::fopen(path.c_str(), "r");
+  std::size_t nd = 0, np = 0;
+  double rm = 0.0;
+  if (!in || std::fscanf(in, "%zu %zu %lf", &nd, &np, &rm) != 3 || nd != f.density.size() || np != f.position.size()) {
+    std::fprintf(stderr, "dem_bench: %s is no reference of this scene (frames and particles must match)\n", path.c_str());
+    std::exit(2);
+  }
+  double dmax = 0.0, dlast = 0.0;
+  for (std::size_t k = 0; k < nd; ++k) {
+    double d = 0.0;
+    if (std::fscanf(in, "%lf", &d) != 1) std::exit(2);
+    dmax = std::max(dmax, std::abs(f.density[k] - d));
+    dlast = f.density[k] - d;
+  }
+  double x2 = 0.0, xmax = 0.0, a2 = 0.0, amax = 0.0, ref2 = 0.0;
+  for (std::size_t k = 0; k < np; ++k) {
+    double v[7];
+    for (double& c : v)
+      if (std::fscanf(in, "%lf", &c) != 1) std::exit(2);
+    const double dx = (f.position[k] - Vec3(v[0], v[1], v[2])).norm() / rm;
+    const Quat q_ref(v[3], v[4], v[5], v[6]);
+    const double da = 2.0 * std::asin(std::min(1.0, (q_ref.conjugate() * f.orientation[k]).vec().norm())) * 180.0 / kPi;
+    const double ar = 2.0 * std::asin(std::min(1.0, q_ref.vec().norm())) * 180.0 / kPi;
+    x2 += dx * dx, a2 += da * da, ref2 += ar * ar;
+    xmax = std::max(xmax, dx), amax = std::max(amax, da);
+  }
+  std::fclose(in);
+  const double n = static_cast<double>(std::max<std::size_t>(np, 1));
+  std::printf("# against %s: density at the frames max |diff| %.2e (final %+.2e); positions RMS %.2e R, max %.2e R; "
+              "rotations RMS %.3f deg, max %.3f deg (the reference's rotations: RMS %.3f deg)\n",
+              path.c_str(), dmax, dlast, std::sqrt(x2 / n), xmax, std::sqrt(a2 / n), amax, std::sqrt(ref2 / n));
+}
+
 int Copper(const Args& a) {
   // Seed 003: ~7,600 measured copper spheres of mean diameter 59.9 um from a 1.3 mm capillary (ESRF);
   // free sintering after pre-sintering at 650 C, heated at 10 K/min to 750, 850, 950 and twice to
@@ -511,6 +581,9 @@ int Copper(const Args& a) {
   std::printf("# steps by limit: %s; %lld contacts formed\n", res.summary.StepLimitReport().c_str(),
               static_cast<long long>(res.summary.contacts_formed));
   std::printf("# linear solver: |%s\n| %s\n", kSolverHeader, SolverCells(sim.solver_stats()).c_str());
+  const FinalState fs = FinalStateOf(sim.state(), res.relative_density);
+  if (!a.Get("--save", "").empty()) SaveFinalState(a.Get("--save", ""), fs);
+  if (!a.Get("--compare", "").empty()) CompareFinalState(a.Get("--compare", ""), fs);
   return 0;
 }
 
