@@ -264,8 +264,10 @@ int main(int argc, char** argv) {
     if (!cache.empty() && ReadCachedScan(cache, &scan)) {
       std::printf("scan read from the cache %s\n", cache.c_str());
     } else {
-      const VolumeF32 grey = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, scene.render);
-      scan = phantom::ConvertToOutput(grey, phantom::OutputOptions{});
+      // In slabs, without the whole float volume (16 GiB + 32 GiB at 2048^3); bit-identical to
+      // ConvertToOutput(RenderScan(...)), so caches written either way agree.
+      scan = phantom::RenderScanOutput(scene.particles, scene.contacts, scene.markers, scene.render,
+                                       phantom::OutputOptions{});
       if (!cache.empty()) WriteCachedScan(cache, scan);
     }
     const double t_render = std::chrono::duration<double>(Clock::now() - t0).count();
