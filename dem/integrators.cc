@@ -252,6 +252,15 @@ class ImplicitIntegrator : public Integrator {
     Eigen::VectorXd rhs;
     double proposal = s->next_step;
     StepLimitInfo why = next_limit_;
+    // The first step's trial comes from the lagged control, which bounds |da|/a of every young neck:
+    // on the k = 20 opal ~1.6e4 below the step the travel-averaged control allows, climbed by 14
+    // doublings. So the first step searches upwards: while a trial is accepted with a limit above
+    // kSearchFactor times itself, a longer one is tried (below); a rejected longer trial falls back
+    // to the last accepted one.
+    int searches = (proposal > 0.0) ? kFirstStepSearches : 0;
+    double d_ok = 0.0, limit_ok = 0.0;
+    Eigen::VectorXd u_ok;
+    StepLimitInfo why_ok, why_next_ok;
     if (!(proposal > 0.0)) {
       Assemble(s, deltas, mass, inertia, u_old, 0.0, &reg_m, &reg_i, &rhs);
       *u = u_old;
@@ -267,6 +276,30 @@ class ImplicitIntegrator : public Integrator {
       const bool converged = NewtonSolve(*s, reg_m, reg_i, fixed, rhs, d, u, st);
       StepLimitInfo why_next;
       const double limit = converged ? LargestStep(*s, *u, true, &why_next) : 0.0;
+      if (d_ok > 0.0 && !(converged && d <= limit)) {  // the first step's longer trial failed
+        *u = u_ok;
+        st->limit = why_ok;
+        s->next_step = std::min(limit_ok, 2.0 * d_ok);
+        next_limit_ = 2.0 * d_ok < limit_ok ? StepLimitInfo{StepLimit::kGrowth, -1} : why_next_ok;
+        return d_ok;
+      }
+      if (converged && d <= limit && searches < kFirstStepSearches && d < remaining &&
+          limit > kSearchFactor * d && attempt + 2 < kMaxStepAttempts) {
+        ++searches;
+        // The limit grows with the trial (limit ~ trial^b, b ~ 2/3 for a free neck's approach): from
+        // the second trial on, aim at half the fixed point limit(d) = d of the power law through the
+        // last two trials, at least half the limit.
+        proposal = 0.5 * limit;
+        if (d_ok > 0.0 && d > d_ok && limit_ok > 0.0) {
+          const double b = std::log(limit / limit_ok) / std::log(d / d_ok);
+          if (b < 0.9) proposal = std::max(proposal, 0.5 * std::exp((std::log(limit) - b * std::log(d)) / (1.0 - b)));
+          else proposal = std::max(proposal, 0.5 * limit * (limit / d));
+        }
+        d_ok = d, limit_ok = limit, u_ok = *u;
+        why_ok = why, why_next_ok = why_next;
+        why = StepLimitInfo{StepLimit::kGrowth, -1};
+        continue;
+      }
       if (converged && (d <= limit || attempt + 1 >= kMaxStepAttempts)) {
         st->limit = d < proposal ? StepLimitInfo{StepLimit::kTarget, -1} : why;
         if (d > limit) {  // out of trials: accepted above the limit
@@ -320,6 +353,8 @@ class ImplicitIntegrator : public Integrator {
 
   static constexpr int kNewtonMaxIterations = 30;
   static constexpr int kMaxStepAttempts = 12;
+  static constexpr int kFirstStepSearches = 6;  // longer trials of the first step at most
+  static constexpr double kSearchFactor = 4.0;  // ... while its limit exceeds this times the trial
 
   IntegratorContext c_;
   StepLimitInfo next_limit_;   // what set s->next_step

@@ -80,6 +80,26 @@ TEST(DemTwoSphere, ImplicitFreePairIsExactAtAnyTolerance) {
   EXPECT_LT(MaxAnalyticError({10e-6, 30e-6, false}, "implicit", 0.04), 1e-6);
 }
 
+// The first step searches upwards from the lagged control's trial (which bounds |da|/a of the young
+// neck: the code before this search took 25 steps here, 23 of them doublings) to what the
+// travel-averaged control allows, which bounds only the approach (4 tol of the distance per step:
+// at least 2 steps here); the free pair stays exact.
+TEST(DemTwoSphere, ImplicitFirstStepIsNotHeldByTheLaggedControl) {
+  const Material m = MaterialPreset("copper");
+  const double r = 10e-6, h0 = 1e-3 * r, R = r, delta = m.DeltaB(kT), h_end = 0.1 * r;
+  SimulationOptions o;
+  o.integrator = "implicit";
+  o.temperature_K = kT;
+  o.end_time_s = (h_end * h_end * h_end - h0 * h0 * h0) * 2 * R / (3 * m.alpha * m.gamma_s * delta);
+  o.num_frames = 2;
+  o.implicit_tolerance = 0.01;
+  const SimulationResult res = Simulate(testing::TwoSpheres(r, r, h0, m), o);
+  ASSERT_EQ(res.summary.termination, Termination::kEndTime);
+  EXPECT_LE(res.summary.steps, 5) << res.summary.StepLimitReport();
+  const double h = res.frames.back().contacts.overlap_m[0];
+  EXPECT_NEAR(h / testing::AnalyticOverlap(h0, R, m.alpha, m.gamma_s, delta, o.end_time_s), 1.0, 1e-6);
+}
+
 // Halving the step halves the error where the step is not exact: the explicit leapfrog (its viscous
 // force uses the half-step velocity and its mass-scaling lag ~ dt) and the implicit step with lagged
 // coefficients (backward Euler; what a periodic cell uses): both first order.
