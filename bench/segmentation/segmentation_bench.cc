@@ -280,7 +280,18 @@ int main(int argc, char** argv) {
     t0 = Clock::now();
     const auto res = SegmentScan(scan, o);
     const double t = std::chrono::duration<double>(Clock::now() - t0).count();
-    const Errors e = Compare(scene.particles, res.scan.particles, 1e-6);
+    // The lattice's y/z row pitch (2.2 R + 2) exceeds the x spacing the count per edge is set from, so
+    // from 2048^3 on its outer rows lie outside the volume: only spheres centred inside are sought.
+    ParticleSet inside;
+    for (std::int64_t k = 0; k < scene.particles.size(); ++k) {
+      const Vec3 q = scene.particles.position_m[k] / 1e-6;
+      if (q.minCoeff() >= 0.0 && q.maxCoeff() < static_cast<double>(edge))
+        inside.Add(scene.particles.id[k], scene.particles.position_m[k], scene.particles.radius_m[k]);
+    }
+    if (inside.size() < scene.particles.size())
+      std::printf("  %lld of the lattice's %lld spheres are centred inside the volume; the rest are not sought\n",
+                  static_cast<long long>(inside.size()), static_cast<long long>(scene.particles.size()));
+    const Errors e = Compare(inside, res.scan.particles, 1e-6);
     std::printf("speed: %lld^3 uint16, %d threads: render %.1f s; segment %.2f s wall (%.2f s CPU) = %.1f Mvoxel/s, %.0f particles/s\n",
                 static_cast<long long>(edge), threads, t_render, t, res.summary.cpu_s.at("total"),
                 edge * edge * edge / t / 1e6, res.scan.particles.size() / t);
