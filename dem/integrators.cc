@@ -291,8 +291,8 @@ class ImplicitIntegrator : public Integrator {
         // last two trials, at least half the limit.
         proposal = 0.5 * limit;
         if (d_ok > 0.0 && d > d_ok && limit_ok > 0.0) {
-          const double b = std::log(limit / limit_ok) / std::log(d / d_ok);
-          if (b < 0.9) proposal = std::max(proposal, 0.5 * std::exp((std::log(limit) - b * std::log(d)) / (1.0 - b)));
+          const LimitPowerLaw fit(d_ok, limit_ok, d, limit);
+          if (fit.b < 0.9) proposal = std::max(proposal, 0.5 * fit.FixedPoint());
           else proposal = std::max(proposal, 0.5 * limit * (limit / d));
         }
         d_ok = d, limit_ok = limit, u_ok = *u;
@@ -332,10 +332,9 @@ class ImplicitIntegrator : public Integrator {
       proposal = 0.95 * limit;
       why = why_next;
       if (d_prev > 0.0 && d_prev != d && limit_prev > 0.0) {
-        const double b = std::log(limit / limit_prev) / std::log(d / d_prev);
-        if (b < 0.9) {
-          const double fixed_point = std::exp((std::log(limit) - b * std::log(d)) / (1.0 - b));
-          proposal = std::clamp(0.95 * fixed_point, 0.1 * limit, 0.95 * limit);
+        const LimitPowerLaw fit(d_prev, limit_prev, d, limit);
+        if (fit.b < 0.9) {
+          proposal = std::clamp(0.95 * fit.FixedPoint(), 0.1 * limit, 0.95 * limit);
         } else if (d < d_prev && u_prev_trial.size() == u->size()) {
           *u = u_prev_trial;
           st->limit = {StepLimit::kUnresolved, why_next.contact};
@@ -350,6 +349,15 @@ class ImplicitIntegrator : public Integrator {
       u_prev_trial = *u;
     }
   }
+
+  // The step limit as a power law of the trial step through two trials, ln limit = c + b ln d, and
+  // its fixed point limit(d) = d (meaningful for b < 1).
+  struct LimitPowerLaw {
+    LimitPowerLaw(double d0, double limit0, double d1, double limit1)
+        : b(std::log(limit1 / limit0) / std::log(d1 / d0)), d(d1), limit(limit1) {}
+    double FixedPoint() const { return std::exp((std::log(limit) - b * std::log(d)) / (1.0 - b)); }
+    double b, d, limit;
+  };
 
   static constexpr int kNewtonMaxIterations = 30;
   static constexpr int kMaxStepAttempts = 12;

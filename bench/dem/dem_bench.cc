@@ -498,10 +498,14 @@ void CompareFinalState(const std::string& path, const FinalState& f) {
     std::fprintf(stderr, "dem_bench: %s is no reference of this scene (frames and particles must match)\n", path.c_str());
     std::exit(2);
   }
+  const auto truncated = [&] {
+    std::fprintf(stderr, "dem_bench: %s is truncated (expected %zu densities and %zu particle rows)\n", path.c_str(), nd, np);
+    std::exit(2);
+  };
   double dmax = 0.0, dlast = 0.0;
   for (std::size_t k = 0; k < nd; ++k) {
     double d = 0.0;
-    if (std::fscanf(in, "%lf", &d) != 1) std::exit(2);
+    if (std::fscanf(in, "%lf", &d) != 1) truncated();
     dmax = std::max(dmax, std::abs(f.density[k] - d));
     dlast = f.density[k] - d;
   }
@@ -509,7 +513,7 @@ void CompareFinalState(const std::string& path, const FinalState& f) {
   for (std::size_t k = 0; k < np; ++k) {
     double v[7];
     for (double& c : v)
-      if (std::fscanf(in, "%lf", &c) != 1) std::exit(2);
+      if (std::fscanf(in, "%lf", &c) != 1) truncated();
     const double dx = (f.position[k] - Vec3(v[0], v[1], v[2])).norm() / rm;
     const Quat q_ref(v[3], v[4], v[5], v[6]);
     const double da = 2.0 * std::asin(std::min(1.0, (q_ref.conjugate() * f.orientation[k]).vec().norm())) * 180.0 / kPi;
