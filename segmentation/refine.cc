@@ -357,42 +357,55 @@ class Refiner {
   const RefineOptions& o_;
 };
 
+// Points binned on cubic cells of edge `cell`: ForNear visits every point in the 27 cells about a
+// position (all points within `cell` of it, and some further).
+class CentreGrid {
+ public:
+  explicit CentreGrid(double cell) : cell_(cell) {}
+  void Add(const Vec3& p, std::size_t index) { grid_[Key(CellOf(p), 0, 0, 0)].push_back(index); }
+  template <typename F>
+  void ForNear(const Vec3& p, F&& f) const {
+    const Eigen::Matrix<std::int64_t, 3, 1> c = CellOf(p);
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const auto it = grid_.find(Key(c, dx, dy, dz));
+          if (it == grid_.end()) continue;
+          for (std::size_t j : it->second) f(j);
+        }
+  }
+
+ private:
+  Eigen::Matrix<std::int64_t, 3, 1> CellOf(const Vec3& p) const {
+    return (p / cell_).array().floor().cast<std::int64_t>().matrix();
+  }
+  static std::int64_t Key(const Eigen::Matrix<std::int64_t, 3, 1>& c, int dx, int dy, int dz) {
+    return ((c(0) + dx) & 0x1FFFFF) | (((c(1) + dy) & 0x1FFFFF) << 21) | (((c(2) + dz) & 0x1FFFFF) << 42);
+  }
+  double cell_;
+  std::unordered_map<std::int64_t, std::vector<std::size_t>> grid_;
+};
+
 std::vector<std::vector<Neighbour>> FindNeighbours(const std::vector<State>& st, double margin, double extra) {
   std::vector<std::vector<Neighbour>> out(st.size());
   double rmax = 0.0;
   for (const auto& s : st)
     if (s.valid) rmax = std::max(rmax, s.radius);
   if (rmax <= 0) return out;
-  const double cell = 2.0 * rmax * (1.0 + margin) + extra;
-  auto key = [](std::int64_t x, std::int64_t y, std::int64_t z) {
-    return (x & 0x1FFFFF) | ((y & 0x1FFFFF) << 21) | ((z & 0x1FFFFF) << 42);
-  };
-  std::unordered_map<std::int64_t, std::vector<std::size_t>> grid;
-  auto cell_of = [&](const Vec3& p) { return (p / cell).array().floor().cast<std::int64_t>().eval(); };
+  CentreGrid grid(2.0 * rmax * (1.0 + margin) + extra);
+  for (std::size_t i = 0; i < st.size(); ++i)
+    if (st[i].valid) grid.Add(st[i].centre, i);
   for (std::size_t i = 0; i < st.size(); ++i) {
     if (!st[i].valid) continue;
-    const auto c = cell_of(st[i].centre);
-    grid[key(c(0), c(1), c(2))].push_back(i);
-  }
-  for (std::size_t i = 0; i < st.size(); ++i) {
-    if (!st[i].valid) continue;
-    const auto c = cell_of(st[i].centre);
-    for (int dz = -1; dz <= 1; ++dz)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dx = -1; dx <= 1; ++dx) {
-          auto it = grid.find(key(c(0) + dx, c(1) + dy, c(2) + dz));
-          if (it == grid.end()) continue;
-          for (std::size_t j : it->second) {
-            if (j == i) continue;
-            const double dist = (st[j].centre - st[i].centre).norm();
-            // A centre inside the other's sphere: a duplicate of this sphere (two maxima of one
-            // plateau; removed after the refinement), not a neighbour, which it would make exclude
-            // every profile of both. Distinct spheres are >= 1.75 R apart up to necks a/R = 0.7.
-            if (dist < std::max(st[i].radius, st[j].radius)) continue;
-            if (dist < (st[i].radius + st[j].radius) * (1.0 + margin) + extra)
-              out[i].push_back({st[j].centre, st[j].radius, j});
-          }
-        }
+    grid.ForNear(st[i].centre, [&](std::size_t j) {
+      if (j == i) return;
+      const double dist = (st[j].centre - st[i].centre).norm();
+      // A centre inside the other's sphere: a duplicate of this sphere (two maxima of one
+      // plateau; removed after the refinement), not a neighbour, which it would make exclude
+      // every profile of both. Distinct spheres are >= 1.75 R apart up to necks a/R = 0.7.
+      if (dist < std::max(st[i].radius, st[j].radius)) return;
+      if (dist < (st[i].radius + st[j].radius) * (1.0 + margin) + extra) out[i].push_back({st[j].centre, st[j].radius, j});
+    });
   }
   return out;
 }
@@ -591,18 +604,30 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
     if (ga != gb) return ga;
     return a.num_profiles > b.num_profiles;
   };
+  // Pairs in index order (i, then j > i), each sphere's partners found on a grid of cells of the
+  // largest radius (all pairs took ~10 s for the ~95,000 spheres of a 2048^3 scan).
+  double r_max = 0.0;
+  for (const auto& r : out)
+    if (r.valid) r_max = std::max(r_max, r.radius_vox);
+  CentreGrid grid(std::max(r_max, 1.0));
+  for (std::size_t i = 0; i < n; ++i)
+    if (out[i].valid) grid.Add(out[i].centre_vox, i);
+  std::vector<std::size_t> partners;
   for (std::size_t i = 0; i < n; ++i) {
     if (!out[i].valid) continue;
-    for (std::size_t j = i + 1; j < n; ++j) {
+    partners.clear();
+    grid.ForNear(out[i].centre_vox, [&](std::size_t j) {
+      if (j > i && (out[i].centre_vox - out[j].centre_vox).norm() < std::max(out[i].radius_vox, out[j].radius_vox))
+        partners.push_back(j);
+    });
+    std::sort(partners.begin(), partners.end());
+    for (std::size_t j : partners) {
       if (!out[j].valid) continue;
-      const double dist = (out[i].centre_vox - out[j].centre_vox).norm();
-      if (dist < std::max(out[i].radius_vox, out[j].radius_vox)) {
-        if (better(out[j], out[i])) {
-          out[i].valid = false;
-          break;
-        }
-        out[j].valid = false;
+      if (better(out[j], out[i])) {
+        out[i].valid = false;
+        break;
       }
+      out[j].valid = false;
     }
   }
   for (const auto& r : out) rs.rejected += r.valid ? 0 : 1;

@@ -1,12 +1,16 @@
 #include "segmentation/voxel_fit.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <numeric>
 #include <unordered_map>
 
 #include <Eigen/Dense>
+#if defined(__GNUC__) && defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 #include "core/units.h"
 #include "segmentation/sampler.h"
@@ -56,13 +60,18 @@ class BallTable {
   }
   // t must lie in [t_lo, t_hi] of the last Build (clamped otherwise).
   BallValue At(double t) const {
-    const double x = std::clamp((t - t0_) * (1.0 / kStep), 0.0, last_);
+    // Clamped by value (std::clamp returns a reference, which keeps the voxel loops scalar).
+    const double y = (t - t0_) * (1.0 / kStep), y0 = y > 0.0 ? y : 0.0, x = y0 < last_ ? y0 : last_;
     const int k = static_cast<int>(x);
     const double w = x - k;
     const BallValue& a = v_[k];
     const BallValue& b = v_[k + 1];
     return {a.f + w * (b.f - a.f), a.du + w * (b.du - a.du), a.dr + w * (b.dr - a.dr), a.ds + w * (b.ds - a.ds)};
   }
+  // The nodes (for the vectorised lookup, which repeats At's arithmetic).
+  const double* nodes() const { return &v_[0].f; }
+  double t0() const { return t0_; }
+  double last() const { return last_; }
 
  private:
   double t0_ = 0.0, last_ = 0.0;
@@ -168,7 +177,7 @@ using Vec7 = Eigen::Matrix<double, 7, 1>;
 using Vec4 = Eigen::Matrix<double, 4, 1>;
 using Mat7 = Eigen::Matrix<double, 7, 7>;
 
-// Normal equations of the blurred-ball model A + B (ball + g) over voxels[0], voxels[stride], ...
+// Normal equations of the blurred-ball model A + B (ball + g) over the voxels
 // (g: the neighbours' modelled solid); p = (offset of the centre from the shell's origin, R, A, B, sigma). scale > 0: Tukey loss at 4.685 scale, else least
 // squares. The gradient is sum psi(r) J; the curvature sum w(r) J J^T (IRLS: robust start, but only
 // linear convergence, ~0.2 per step, as the weights follow the residuals) or, with newton, the
@@ -180,36 +189,147 @@ struct NormalEq {
   Vec7 jtr = Vec7::Zero();
   double n = 0.0, sum_psi2 = 0.0, sum_dpsi = 0.0;
 };
-template <bool kHessian = true>
-NormalEq Accumulate(const std::vector<ShellVoxel>& vox, std::size_t stride, const Vec7& p, const BallTable& table,
-                    double scale, bool newton) {
-  // Lower triangle accumulated by hand (28 terms; Eigen's rank update is not inlined here).
-  double h[28] = {}, g[7] = {}, n = 0.0, sum_psi2 = 0.0, sum_dpsi = 0.0;
-  const double inv_c2 = scale > 0 ? 1.0 / (4.685 * 4.685 * scale * scale) : 0.0;
-  const double px = p(0), py = p(1), pz = p(2), pr = p(3), pa = p(4), pb = p(5);
-  const std::size_t count = vox.size();
-  for (std::size_t i = 0; i < count; i += stride) {
-    const ShellVoxel& q = vox[i];
-    const double dx = q.dx - px, dy = q.dy - py, dz = q.dz - pz;
+// The voxels are taken in blocks of kAccumulateBlock: the per-voxel model (distance, table, Tukey
+// weight) is evaluated into the block's Jacobian columns (stage 1), then the 7 gradient and 28
+// curvature sums are dot products over the block (stage 2, SIMD-vectorised; the scalar loop's 28
+// dependent accumulations per voxel were ~2/3 of its cost). On x86-64 CPUs with AVX2 and FMA, a
+// build of the kernel for them is chosen at run time, whose stage 1 takes four voxels at a time
+// (intrinsics: GCC 12 keeps that loop scalar). Its sums differ from the portable build's in the last
+// bits (fused multiply-adds, and the summation order follows the vector width), as they would
+// between compilers; `tests/segmentation/refine_test.cc` checks the two agree.
+constexpr int kAccumulateBlock = 64;
+struct BlockColumns {
+  alignas(32) double jac[7][kAccumulateBlock], wj[7][kAccumulateBlock], wr[kAccumulateBlock];
+  double n = 0.0, sum_psi2 = 0.0, sum_dpsi = 0.0;
+};
+struct ModelAt {  // the parameters stage 1 needs
+  double px, py, pz, pr, pa, pb, inv_c2, newton_w;
+};
+// Stage 1 for voxels [k0, m) of a block, one at a time.
+[[gnu::always_inline]] inline void ColumnsScalar(const ShellVoxel* block, int k0, int m, const ModelAt& mp,
+                                                 const BallTable& table, BlockColumns* bc) {
+  for (int k = k0; k < m; ++k) {
+    const ShellVoxel& q = block[k];
+    const double dx = q.dx - mp.px, dy = q.dy - mp.py, dz = q.dz - mp.pz;
     const double u = std::sqrt(dx * dx + dy * dy + dz * dz);
-    const BallValue b = table.At(u - pr);
-    const double r = pa + pb * (b.f + q.g) - q.f;
-    const double t2 = r * r * inv_c2;
-    if (t2 >= 1.0) continue;
-    const double w = (1 - t2) * (1 - t2), dpsi = (1 - t2) * (1 - 5 * t2);
-    const double wh = newton ? dpsi : w, wr = w * r;
-    const double cu = -pb * b.du / std::max(u, 1e-9);
-    const double j[7] = {cu * dx, cu * dy, cu * dz, pb * b.dr, 1.0, b.f + q.g, pb * b.ds};
-    int k = 0;
-    for (int a = 0; a < 7; ++a) {
-      const double wa = wh * j[a];
-      g[a] += wr * j[a];
-      if constexpr (kHessian)
-        for (int c = 0; c <= a; ++c) h[k++] += wa * j[c];
+    const BallValue b = table.At(u - mp.pr);
+    const double r = mp.pa + mp.pb * (b.f + q.g) - q.f;
+    const double t2 = r * r * mp.inv_c2;
+    // Voxels beyond the Tukey cut-off get zero weights.
+    const double in = t2 < 1.0 ? 1.0 : 0.0, v = t2 < 1.0 ? 1.0 - t2 : 0.0;
+    const double w = v * v, dpsi = v * (1 - 5 * t2) * in;
+    const double wh = w + mp.newton_w * (dpsi - w), wr = w * r;
+    const double cu = -mp.pb * b.du / (u > 1e-9 ? u : 1e-9);
+    bc->jac[0][k] = cu * dx, bc->jac[1][k] = cu * dy, bc->jac[2][k] = cu * dz, bc->jac[3][k] = mp.pb * b.dr;
+    bc->jac[4][k] = 1.0, bc->jac[5][k] = b.f + q.g, bc->jac[6][k] = mp.pb * b.ds;
+    for (int a = 0; a < 7; ++a) bc->wj[a][k] = wh * bc->jac[a][k];
+    bc->wr[k] = wr;
+    bc->n += in;
+    bc->sum_psi2 += wr * wr;
+    bc->sum_dpsi += dpsi;
+  }
+}
+#if defined(__GNUC__) && defined(__x86_64__)
+// Stage 1, four voxels at a time (the same arithmetic as ColumnsScalar), the rest one at a time.
+[[gnu::target("avx2,fma")]] inline void ColumnsAvx2(const ShellVoxel* block, int m, const ModelAt& mp,
+                                                   const BallTable& table, BlockColumns* bc) {
+  const __m128i stride = _mm_setr_epi32(0, 5, 10, 15);  // ShellVoxel is 5 floats
+  const __m256d px = _mm256_set1_pd(mp.px), py = _mm256_set1_pd(mp.py), pz = _mm256_set1_pd(mp.pz);
+  const __m256d pa = _mm256_set1_pd(mp.pa), pb = _mm256_set1_pd(mp.pb), inv_c2 = _mm256_set1_pd(mp.inv_c2);
+  const __m256d newton_w = _mm256_set1_pd(mp.newton_w), one = _mm256_set1_pd(1.0), zero = _mm256_setzero_pd();
+  const __m256d shift = _mm256_set1_pd(mp.pr + table.t0()), inv_step = _mm256_set1_pd(1.0 / BallTable::kStep);
+  const __m256d last = _mm256_set1_pd(table.last()), tiny = _mm256_set1_pd(1e-9), five = _mm256_set1_pd(5.0);
+  const double* nodes = table.nodes();
+  __m256d n = zero, sum_psi2 = zero, sum_dpsi = zero;
+  int k = 0;
+  for (; k + 4 <= m; k += 4) {
+    const float* base = &block[k].dx;
+    const __m256d dx = _mm256_sub_pd(_mm256_cvtps_pd(_mm_i32gather_ps(base, stride, 4)), px);
+    const __m256d dy = _mm256_sub_pd(_mm256_cvtps_pd(_mm_i32gather_ps(base + 1, stride, 4)), py);
+    const __m256d dz = _mm256_sub_pd(_mm256_cvtps_pd(_mm_i32gather_ps(base + 2, stride, 4)), pz);
+    const __m256d qf = _mm256_cvtps_pd(_mm_i32gather_ps(base + 3, stride, 4));
+    const __m256d qg = _mm256_cvtps_pd(_mm_i32gather_ps(base + 4, stride, 4));
+    const __m256d u = _mm256_sqrt_pd(_mm256_fmadd_pd(dx, dx, _mm256_fmadd_pd(dy, dy, _mm256_mul_pd(dz, dz))));
+    // Table lookup (BallTable::At): x = clamp((u - R - t0) / h, 0, last), node k = floor(x).
+    const __m256d y = _mm256_mul_pd(_mm256_sub_pd(u, shift), inv_step);
+    const __m256d x = _mm256_min_pd(_mm256_max_pd(y, zero), last);
+    const __m128i node = _mm256_cvttpd_epi32(x);
+    const __m256d frac = _mm256_sub_pd(x, _mm256_cvtepi32_pd(node));
+    alignas(16) int idx[4];
+    alignas(32) double wf[4];
+    _mm_store_si128(reinterpret_cast<__m128i*>(idx), node);
+    _mm256_store_pd(wf, frac);
+    __m256d row[4];  // (f, du, dr, ds) of each voxel, interpolated
+    for (int j = 0; j < 4; ++j) {
+      const __m256d lo = _mm256_loadu_pd(nodes + 4 * idx[j]), hi = _mm256_loadu_pd(nodes + 4 * idx[j] + 4);
+      row[j] = _mm256_fmadd_pd(_mm256_set1_pd(wf[j]), _mm256_sub_pd(hi, lo), lo);
     }
-    n += 1.0;
-    sum_psi2 += wr * wr;
-    sum_dpsi += dpsi;
+    // Transpose the 4 x 4 block: f, du, dr, ds across the four voxels.
+    const __m256d t0 = _mm256_unpacklo_pd(row[0], row[1]), t1 = _mm256_unpackhi_pd(row[0], row[1]);
+    const __m256d t2 = _mm256_unpacklo_pd(row[2], row[3]), t3 = _mm256_unpackhi_pd(row[2], row[3]);
+    const __m256d bf = _mm256_permute2f128_pd(t0, t2, 0x20), bdu = _mm256_permute2f128_pd(t1, t3, 0x20);
+    const __m256d bdr = _mm256_permute2f128_pd(t0, t2, 0x31), bds = _mm256_permute2f128_pd(t1, t3, 0x31);
+    const __m256d fg = _mm256_add_pd(bf, qg);
+    const __m256d r = _mm256_sub_pd(_mm256_fmadd_pd(pb, fg, pa), qf);
+    const __m256d tt = _mm256_mul_pd(_mm256_mul_pd(r, r), inv_c2);
+    const __m256d inside = _mm256_cmp_pd(tt, one, _CMP_LT_OQ);
+    const __m256d in = _mm256_and_pd(inside, one), v = _mm256_and_pd(inside, _mm256_sub_pd(one, tt));
+    const __m256d w = _mm256_mul_pd(v, v);
+    const __m256d dpsi = _mm256_mul_pd(_mm256_mul_pd(v, _mm256_fnmadd_pd(five, tt, one)), in);
+    const __m256d wh = _mm256_fmadd_pd(newton_w, _mm256_sub_pd(dpsi, w), w), wr = _mm256_mul_pd(w, r);
+    const __m256d cu = _mm256_sub_pd(zero, _mm256_div_pd(_mm256_mul_pd(pb, bdu), _mm256_max_pd(u, tiny)));
+    const __m256d col[7] = {_mm256_mul_pd(cu, dx), _mm256_mul_pd(cu, dy), _mm256_mul_pd(cu, dz), _mm256_mul_pd(pb, bdr),
+                            one,                   fg,                    _mm256_mul_pd(pb, bds)};
+    for (int a = 0; a < 7; ++a) {
+      _mm256_store_pd(&bc->jac[a][k], col[a]);
+      _mm256_store_pd(&bc->wj[a][k], _mm256_mul_pd(wh, col[a]));
+    }
+    _mm256_store_pd(&bc->wr[k], wr);
+    n = _mm256_add_pd(n, in);
+    sum_psi2 = _mm256_fmadd_pd(wr, wr, sum_psi2);
+    sum_dpsi = _mm256_add_pd(sum_dpsi, dpsi);
+  }
+  alignas(32) double s[3][4];
+  _mm256_store_pd(s[0], n);
+  _mm256_store_pd(s[1], sum_psi2);
+  _mm256_store_pd(s[2], sum_dpsi);
+  bc->n += (s[0][0] + s[0][1]) + (s[0][2] + s[0][3]);
+  bc->sum_psi2 += (s[1][0] + s[1][1]) + (s[1][2] + s[1][3]);
+  bc->sum_dpsi += (s[2][0] + s[2][1]) + (s[2][2] + s[2][3]);
+  ColumnsScalar(block, k, m, mp, table, bc);
+}
+#endif
+template <bool kHessian, bool kAvx2>
+[[gnu::always_inline]] inline NormalEq AccumulateBody(const ShellVoxel* vox, std::size_t count, const Vec7& p,
+                                                     const BallTable& table, double scale, bool newton) {
+  double h[28] = {}, g[7] = {};
+  const ModelAt mp{p(0), p(1), p(2), p(3), p(4), p(5), scale > 0 ? 1.0 / (4.685 * 4.685 * scale * scale) : 0.0,
+                   newton ? 1.0 : 0.0};
+  BlockColumns bc;
+  for (std::size_t i0 = 0; i0 < count; i0 += kAccumulateBlock) {
+    const int m = static_cast<int>(std::min<std::size_t>(kAccumulateBlock, count - i0));
+#if defined(__GNUC__) && defined(__x86_64__)
+    if constexpr (kAvx2) ColumnsAvx2(vox + i0, m, mp, table, &bc);
+    else ColumnsScalar(vox + i0, 0, m, mp, table, &bc);
+#else
+    ColumnsScalar(vox + i0, 0, m, mp, table, &bc);
+#endif
+    for (int a = 0; a < 7; ++a) {
+      double s = 0.0;
+#pragma omp simd reduction(+ : s)
+      for (int k = 0; k < m; ++k) s += bc.wr[k] * bc.jac[a][k];
+      g[a] += s;
+    }
+    if constexpr (kHessian) {
+      int idx = 0;
+      for (int a = 0; a < 7; ++a)
+        for (int c = 0; c <= a; ++c, ++idx) {
+          double s = 0.0;
+#pragma omp simd reduction(+ : s)
+          for (int k = 0; k < m; ++k) s += bc.wj[a][k] * bc.jac[c][k];
+          h[idx] += s;
+        }
+    }
   }
   NormalEq ne;
   int k = 0;
@@ -217,10 +337,35 @@ NormalEq Accumulate(const std::vector<ShellVoxel>& vox, std::size_t stride, cons
     ne.jtr(a) = g[a];
     for (int c = 0; c <= a; ++c, ++k) ne.jtj(a, c) = ne.jtj(c, a) = h[k];
   }
-  ne.n = n;
-  ne.sum_psi2 = sum_psi2;
-  ne.sum_dpsi = sum_dpsi;
+  ne.n = bc.n;
+  ne.sum_psi2 = bc.sum_psi2;
+  ne.sum_dpsi = bc.sum_dpsi;
   return ne;
+}
+#if defined(__GNUC__) && defined(__x86_64__)
+template <bool kHessian>
+[[gnu::target("avx2,fma")]] NormalEq AccumulateAvx2(const ShellVoxel* vox, std::size_t count, const Vec7& p,
+                                                    const BallTable& table, double scale, bool newton) {
+  return AccumulateBody<kHessian, true>(vox, count, p, table, scale, newton);
+}
+#endif
+std::atomic<bool> g_vector_kernel{true};
+bool Avx2Available() {
+#if defined(__GNUC__) && defined(__x86_64__)
+  static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  return has;
+#else
+  return false;
+#endif
+}
+template <bool kHessian = true>
+NormalEq Accumulate(const std::vector<ShellVoxel>& vox, const Vec7& p, const BallTable& table, double scale,
+                    bool newton) {
+#if defined(__GNUC__) && defined(__x86_64__)
+  if (g_vector_kernel.load(std::memory_order_relaxed) && Avx2Available())
+    return AccumulateAvx2<kHessian>(vox.data(), vox.size(), p, table, scale, newton);
+#endif
+  return AccumulateBody<kHessian, false>(vox.data(), vox.size(), p, table, scale, newton);
 }
 
 // Robust residual scale (1.4826 MAD about 0) over voxels[0], voxels[stride], ...
@@ -434,6 +579,11 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
 
 }  // namespace
 
+bool UseVectorKernel(bool enable) {
+  g_vector_kernel.store(enable);
+  return Avx2Available();
+}
+
 NeighbourBall::NeighbourBall(double r, double s) : reach_(4.0 * s + 0.5), t0_(-reach_) {
   const int n = static_cast<int>(std::ceil(2.0 * reach_ / kStep)) + 2;
   f_.resize(static_cast<std::size_t>(n));
@@ -514,7 +664,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
     for (int it = 0; it < kSubsetIterations; ++it) {
       table.Build(p(3), p(6), t_lo, t_hi);
       const double scale = it < 2 ? 0.0 : ResidualScale(subset, 1, p, table, buf);
-      const double moved = step(Accumulate(subset, 1, p, table, scale, false));
+      const double moved = step(Accumulate(subset, p, table, scale, false));
       if (moved < 0) return false;
       if (std::abs(p(3) - r_shell) > 2.0 || p.head<3>().norm() > 2.0) {
         drifted = true;
@@ -550,7 +700,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
     const double scale = ResidualScale(subset, 1, p, table, buf);
     for (int it = 0; it < kMaskedIterations; ++it) {
       if (it > 0) table.Build(p(3), p(6), t_lo, t_hi);
-      const double moved = step(Accumulate(subset, 1, p, table, scale, false));
+      const double moved = step(Accumulate(subset, p, table, scale, false));
       if (moved < 0 || std::abs(p(3) - r_shell) > 2.0 || p.head<3>().norm() > 2.0) return false;
       if (moved < 1e-2) break;
     }
@@ -568,15 +718,15 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
     if (it == 1) {
       // Chord step: the new gradient with the last curvature, which has barely changed after a
       // step of a few 0.01 voxel (about half the cost of a Newton pass, error ~ product of steps).
-      const NormalEq g = Accumulate<false>(vox, 1, p, table, scale, true);
+      const NormalEq g = Accumulate<false>(vox, p, table, scale, true);
       ne.jtr = g.jtr;
       ne.n = g.n, ne.sum_psi2 = g.sum_psi2, ne.sum_dpsi = g.sum_dpsi;
       moved = step(ne);
     } else {
-      ne = Accumulate(vox, 1, p, table, scale, true);
+      ne = Accumulate(vox, p, table, scale, true);
       moved = step(ne);
       if (moved < 0) {
-        ne = Accumulate(vox, 1, p, table, scale, false);
+        ne = Accumulate(vox, p, table, scale, false);
         moved = step(ne);
       }
     }

@@ -1,6 +1,6 @@
 // The final stage of sphere refinement (RefineSpheres, refine.h): a Gauss-Newton fit of the exact
 // blurred-ball model to each sphere's shell voxels, the touching neighbours masked or modelled
-// (RefineOptions::model_neighbours). Internal to segmentation: only refine.cc includes it.
+// (RefineOptions::model_neighbours). Internal to segmentation: only refine.cc (and its test) includes it.
 #pragma once
 
 #include <algorithm>
@@ -64,6 +64,11 @@ class NeighbourBall {
 // ~kSubset voxels (7 parameters; the start is within a few 0.1 voxel); then, on the whole shell, one
 // Newton step of the Tukey M-estimator at a fixed scale and chord steps until the centre/radius
 // update (or the next one predicted) is below 1e-4 voxel: typically 1.5 passes over the shell.
+// Test hook: false makes the voxel fit use its portable kernel for the normal equations even where the
+// CPU has AVX2 and FMA (its vectorised kernel is chosen at run time then); true restores the choice.
+// Returns whether the vectorised kernel is available on this CPU. Not for use while fits run.
+bool UseVectorKernel(bool enable);
+
 template <typename T>
 bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, Vec3* centre,

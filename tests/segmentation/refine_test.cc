@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "segmentation/candidates.h"
+#include "segmentation/voxel_fit.h"
 #include "test_volumes.h"
 
 namespace tomosinter {
@@ -116,6 +117,31 @@ TEST(SegmentationRefine, VoxelFitErrorMatchesCovariance) {
   EXPECT_GT(z, 0.5);
   EXPECT_LT(z, 2.0);
   EXPECT_LT(e_voxel, e_profile);
+}
+
+// The voxel fit's two kernels for its normal equations (AVX2 + FMA, chosen at run time, and the
+// portable one) give the same fits: three touching spheres with noise (neighbours modelled, masks),
+// so every stage of the fit runs on both.
+TEST(SegmentationRefine, VoxelFitKernelsAgree) {
+  const std::vector<TestSphere> s{{Vec3(20.3, 24.1, 23.8), 9.6}, {Vec3(39.1, 24.4, 24.2), 9.3}, {Vec3(29.6, 40.2, 24.1), 9.8}};
+  const VolumeF32 v = RenderSpheres({60, 60, 48}, s, 1.2, 10.0, 100, 200, 11);
+  GreyLevels g{100, 200, 150, 0, 0, "manual"};
+  RefineOptions o;
+  std::vector<Candidate> cand;
+  for (const TestSphere& t : s) cand.push_back({t.centre_vox.array().round().matrix(), t.radius_vox - 0.7});
+  const bool available = refine_detail::UseVectorKernel(false);
+  const auto portable = RefineSpheres(v, cand, g, o, nullptr, nullptr);
+  refine_detail::UseVectorKernel(true);
+  if (!available) GTEST_SKIP() << "no AVX2/FMA on this CPU: one kernel only";
+  const auto vector = RefineSpheres(v, cand, g, o, nullptr, nullptr);
+  ASSERT_EQ(portable.size(), vector.size());
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    ASSERT_TRUE(portable[i].valid && vector[i].valid) << i;
+    EXPECT_LT((portable[i].centre_vox - s[i].centre_vox).norm(), 0.1) << i;  // both fits are fits
+    EXPECT_LT((portable[i].centre_vox - vector[i].centre_vox).norm(), 1e-6) << i;
+    EXPECT_NEAR(portable[i].radius_vox, vector[i].radius_vox, 1e-6) << i;
+    EXPECT_NEAR(portable[i].centre_sigma_vox, vector[i].centre_sigma_vox, 1e-6 * portable[i].centre_sigma_vox) << i;
+  }
 }
 
 // Auto profile count: 2 pi R^2 within [min_directions, max_directions]; with the voxel fit, which
