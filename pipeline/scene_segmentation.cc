@@ -94,6 +94,7 @@ void ReadSegmentationOptions(OptionReader& s, SegmentationOptions* o) {
     t.Get("max_residual_vox", &r.max_residual_vox);
     t.Get("min_profile_fraction", &r.min_profile_fraction);
     t.Get("markers_per_particle", &r.markers_per_particle);
+    t.Get("model_markers", &r.model_markers);
   }
   {
     auto& t = s.Table("contacts");
@@ -173,6 +174,7 @@ std::string SegmentationOptionsToml(const SegmentationOptions& o) {
   w.Put("max_residual_vox", r.max_residual_vox);
   w.Put("min_profile_fraction", r.min_profile_fraction);
   w.Put("markers_per_particle", r.markers_per_particle);
+  w.Put("model_markers", r.model_markers);
   w.Section("segmentation.contacts");
   w.Put("search_gap_vox", o.contacts.search_gap_vox);
   w.Put("ambiguous_gap_vox", o.contacts.ambiguous_gap_vox);

@@ -93,6 +93,9 @@ struct RefineOptions {
   int markers_per_particle = 2;     // marker holes drilled per particle (0 = none): with modelled
                                     // neighbours, up to this many residual deficits per sphere below
                                     // -2.5 robust sigmas are masked as holes too (docs/segmentation.md)
+  bool model_markers = false;       // experimental: those deficits are modelled as blurred box holes
+                                    // fitted with the sphere (direction, width, depth) instead of
+                                    // masked; about even with masking (docs/segmentation.md)
   double max_residual_vox = 0.75;   // RMS fit residual above which a sphere is flagged poor fit
   double min_profile_fraction = 0.2;  // fewer inlier profiles (fraction) = poor fit; < 0.5x = rejected
   void Check() const;

@@ -527,13 +527,13 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
         RefinedSphere& r = out[i];
         Vec3 c = r.centre_vox;
         double rad = r.radius_vox, cs = 0.0, rsg = 0.0;
-        bool fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, &c, &rad, &cs, &rsg);
+        bool fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg);
         if (!fitted && model && round == 0) {
           // The profile fit, from few or one-sided profiles, can be further off than the voxel fit
           // follows (SNR 5, 6-10 necks): a second start from the distance maximum.
           c = candidates[i].centre_vox;
           rad = candidates[i].radius_vox;
-          fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, &c, &rad, &cs, &rsg);
+          fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg);
         }
         if (fitted) {
           r.centre_vox = c;

@@ -13,6 +13,7 @@
 #endif
 
 #include "core/units.h"
+#include "segmentation/hole_model.h"
 #include "segmentation/sampler.h"
 
 
@@ -359,13 +360,130 @@ bool Avx2Available() {
 #endif
 }
 template <bool kHessian = true>
-NormalEq Accumulate(const std::vector<ShellVoxel>& vox, const Vec7& p, const BallTable& table, double scale,
+NormalEq Accumulate(const ShellVoxel* vox, std::size_t count, const Vec7& p, const BallTable& table, double scale,
                     bool newton) {
 #if defined(__GNUC__) && defined(__x86_64__)
   if (g_vector_kernel.load(std::memory_order_relaxed) && Avx2Available())
-    return AccumulateAvx2<kHessian>(vox.data(), vox.size(), p, table, scale, newton);
+    return AccumulateAvx2<kHessian>(vox, count, p, table, scale, newton);
 #endif
-  return AccumulateBody<kHessian, false>(vox.data(), vox.size(), p, table, scale, newton);
+  return AccumulateBody<kHessian, false>(vox, count, p, table, scale, newton);
+}
+template <bool kHessian = true>
+NormalEq Accumulate(const std::vector<ShellVoxel>& vox, const Vec7& p, const BallTable& table, double scale,
+                    bool newton) {
+  return Accumulate<kHessian>(vox.data(), vox.size(), p, table, scale, newton);
+}
+
+// ---- Modelled marker holes (hole_model.h) ----
+// The grey model with holes is A + B (ball + g - sum_h m_h); each hole adds 4 parameters to the
+// fit's 7: its direction (two small rotations of its frame), half-width a and depth L, fitted
+// jointly with the sphere (a masked hole takes its cap of the shell out of the fit: on the R 8
+// lattice at blur 1.5, SNR 10, 0.042 voxel without holes, 0.073 with two masked).
+constexpr double kHoleStartHalfWidth = 1.25, kHoleStartDepth = 3.0;  // voxels; both are fitted
+constexpr double kHoleNearMargin = 1.5;  // voxels beyond a hole's reach still evaluated with it
+// Bounds of a hole's box (voxels): a marker is small beside its particle (seed 003: 5-8 um wide,
+// 8-12 um deep in spheres of ~50-100 um). A box that ends at the upper bound models something
+// else (a neck's rim, an artefact): the fit is then redone with the deficits masked.
+constexpr double kHoleMinSize = 0.25;
+double MaxHoleHalfWidth(double r) { return std::max(1.0, 0.25 * r); }
+double MaxHoleDepth(double r) { return std::max(1.5, 0.5 * r); }
+const GaussCdfTable& Gauss() {
+  static const GaussCdfTable table;
+  return table;
+}
+Vec3 FromCentre(const ShellVoxel& q, const Vec7& p) { return Vec3(q.dx - p(0), q.dy - p(1), q.dz - p(2)); }
+bool NearAnyHole(const Vec3& e, const Vec7& p, const std::vector<MarkerHole>& holes) {
+  for (const MarkerHole& h : holes) {
+    MarkerHole wide = h;
+    wide.a += kHoleNearMargin;
+    wide.depth += kHoleNearMargin;
+    if (wide.Near(e, p(3) + kHoleNearMargin, p(6))) return true;
+  }
+  return false;
+}
+// Moves the voxels that may see a hole to the end of *vox; returns how many others lead.
+std::size_t PartitionNearHoles(std::vector<ShellVoxel>* vox, const Vec7& p, const std::vector<MarkerHole>& holes) {
+  const auto far_end = std::stable_partition(vox->begin(), vox->end(), [&](const ShellVoxel& q) {
+    return !NearAnyHole(FromCentre(q, p), p, holes);
+  });
+  return static_cast<std::size_t>(far_end - vox->begin());
+}
+double HoleDeficit(const Vec3& e, const Vec7& p, const std::vector<MarkerHole>& holes) {
+  double m = 0.0;
+  for (const MarkerHole& h : holes) m += EvaluateHole(h, e, p(3), p(6), Gauss()).m;
+  return m;
+}
+struct JointEq {
+  Eigen::MatrixXd jtj;
+  Eigen::VectorXd jtr;
+  double n = 0.0, sum_psi2 = 0.0, sum_dpsi = 0.0;
+};
+// Normal equations of the model with holes over vox: [0, n_far) with the 7-parameter kernel (no
+// hole reaches them), [n_far, size) with the dense one.
+JointEq AccumulateJoint(const std::vector<ShellVoxel>& vox, std::size_t n_far, const Vec7& p,
+                        const std::vector<MarkerHole>& holes, const BallTable& table, double scale, bool newton) {
+  const int k_all = 7 + 4 * static_cast<int>(holes.size());
+  JointEq je;
+  je.jtj.setZero(k_all, k_all);
+  je.jtr.setZero(k_all);
+  const NormalEq far = Accumulate(vox.data(), n_far, p, table, scale, newton);
+  je.jtj.topLeftCorner<7, 7>() = far.jtj;
+  je.jtr.head<7>() = far.jtr;
+  je.n = far.n, je.sum_psi2 = far.sum_psi2, je.sum_dpsi = far.sum_dpsi;
+  const double inv_c2 = scale > 0 ? 1.0 / (4.685 * 4.685 * scale * scale) : 0.0;
+  const double pb = p(5);
+  Eigen::VectorXd j(k_all);
+  Eigen::MatrixXd h_near = Eigen::MatrixXd::Zero(k_all, k_all);
+  for (std::size_t i = n_far; i < vox.size(); ++i) {
+    const ShellVoxel& q = vox[i];
+    const Vec3 e = FromCentre(q, p);
+    const double u = e.norm();
+    const BallValue b = table.At(u - p(3));
+    double m = 0.0;
+    Vec3 dm_de = Vec3::Zero();
+    double dm_dr = 0.0;
+    for (std::size_t k = 0; k < holes.size(); ++k) {
+      const MarkerHole& h = holes[k];
+      const HoleValue hv = EvaluateHole(h, e, p(3), p(6), Gauss());
+      m += hv.m;
+      dm_de += hv.ds * h.d + hv.dx * h.t1 + hv.dy * h.t2;
+      dm_dr -= hv.ds;
+      const double s = e.dot(h.d), x = e.dot(h.t1), y = e.dot(h.t2);
+      j(7 + 4 * k) = -pb * (hv.ds * x - hv.dx * s);
+      j(8 + 4 * k) = -pb * (hv.ds * y - hv.dy * s);
+      j(9 + 4 * k) = -pb * hv.da;
+      j(10 + 4 * k) = -pb * hv.dl;
+    }
+    const double r = p(4) + pb * (b.f + q.g - m) - q.f;
+    const double t2 = r * r * inv_c2;
+    if (t2 >= 1.0) continue;
+    const double w = (1 - t2) * (1 - t2), dpsi = (1 - t2) * (1 - 5 * t2);
+    const double wh = newton ? dpsi : w, wr = w * r;
+    const double cu = -pb * b.du / std::max(u, 1e-9);
+    j.head<3>() = cu * e + pb * dm_de;
+    j(3) = pb * (b.dr - dm_dr);
+    j(4) = 1.0;
+    j(5) = b.f + q.g - m;
+    j(6) = pb * b.ds;
+    h_near.selfadjointView<Eigen::Lower>().rankUpdate(j, wh);
+    je.jtr += wr * j;
+    je.n += 1.0;
+    je.sum_psi2 += wr * wr;
+    je.sum_dpsi += dpsi;
+  }
+  je.jtj += h_near.selfadjointView<Eigen::Lower>();
+  return je;
+}
+// Robust residual scale of the model with holes (as ResidualScale).
+double ResidualScaleJoint(const std::vector<ShellVoxel>& vox, const Vec7& p, const std::vector<MarkerHole>& holes,
+                          const BallTable& table, std::vector<double>& buf) {
+  buf.clear();
+  for (const ShellVoxel& q : vox) {
+    const Vec3 e = FromCentre(q, p);
+    const double m = NearAnyHole(e, p, holes) ? HoleDeficit(e, p, holes) : 0.0;
+    buf.push_back(std::abs(p(4) + p(5) * (table.At(e.norm() - p(3)).f + q.g - m) - q.f));
+  }
+  return std::max({1e-4, 0.01 * std::abs(p(5)), 1.4826 * Median(buf)});
 }
 
 // Robust residual scale (1.4826 MAD about 0) over voxels[0], voxels[stride], ...
@@ -420,15 +538,22 @@ Vec3 CubeCellCentre(int cell, int n) {
 //    reject only its core, its blurred halo stays inside the cut-off and pulls the centre) is
 //    removed with its half-diagonal plus 2 sigma + 0.5 voxel (the halo). Nothing is removed when
 //    more than a tenth of the cells are outliers (the model itself is wrong there).
+// With modelled holes (`deficit`: their blurred solid per voxel, `modelled`: their directions), the
+// residuals are those of the model with the holes, and the modelled holes count as found in step 3.
+// `prior_holes` null: the expected holes of step 3 are removed; else their cells' directions are
+// returned there (to be modelled) and their voxels kept.
 std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::vector<std::int16_t>& zone_of,
                                 const std::vector<float>& zone_s, int num_nb, const Vec7& p, const BallTable& table,
-                                double sigma, double s_lo, double s_max, int expected_holes, std::vector<double>& buf) {
+                                double sigma, double s_lo, double s_max, int expected_holes, std::vector<double>& buf,
+                                const std::vector<float>* deficit, const std::vector<Vec3>& modelled,
+                                std::vector<Vec3>* prior_holes) {
   const std::size_t n = vox.size();
   std::vector<float> res(n);
   for (std::size_t i = 0; i < n; ++i) {
     const ShellVoxel& q = vox[i];
     const double u = Vec3(q.dx - p(0), q.dy - p(1), q.dz - p(2)).norm();
-    res[i] = static_cast<float>(q.f - (p(4) + p(5) * (table.At(u - p(3)).f + q.g)));
+    const double m = deficit ? (*deficit)[i] : 0.0;
+    res[i] = static_cast<float>(q.f - (p(4) + p(5) * (table.At(u - p(3)).f + q.g - m)));
   }
   const std::size_t stride = std::max<std::size_t>(1, n / 4000);
   buf.clear();
@@ -466,10 +591,12 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
   const int m = std::max(2, static_cast<int>(std::ceil(kPi * rad / (2.0 * std::max(2.0, 2.0 * sigma)))));
   const int cells = 6 * m * m;
   std::vector<double> dsum(cells, 0.0), dcnt(cells, 0.0);
+  std::vector<char> at_neck(cells, 0);  // cells with voxels in a neck zone
   std::vector<int> cell_of(n);
   for (std::size_t i = 0; i < n; ++i) {
     const ShellVoxel& q = vox[i];
     cell_of[i] = CubeCell(q.dx - p(0), q.dy - p(1), q.dz - p(2), m);
+    if (drop[i]) at_neck[cell_of[i]] = 1;
     if (drop[i]) continue;
     dsum[cell_of[i]] += res[i];
     dcnt[cell_of[i]] += 1.0;
@@ -527,7 +654,39 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
         if ((o - d).squaredNorm() < 9.0 / (m * m)) return true;
       return false;
     };
-    std::vector<Vec3> removed, holes;  // directions of the removed cells; one per deficit found
+    std::vector<Vec3> removed = modelled, holes = modelled;  // removed cells; one per deficit found
+    // Holes are modelled only away from the neck zones: the lens of two overlapping spheres, counted
+    // twice by the sum of their balls, and the rim of a neck read as deficits too, which a box does
+    // not model.
+    std::vector<Vec3> neck_dirs;
+    for (int c = 0; c < cells && prior_holes; ++c)
+      if (at_neck[c]) neck_dirs.push_back(CubeCellCentre(c, m));
+    if (prior_holes) {
+      // Holes to model: the deficit outliers, most negative first, each the seed of a hole unless
+      // beside one (then part of it), up to expected_holes; their cells stay in the fit. A new
+      // hole's direction is the deficit-weighted mean of its cells.
+      std::vector<int> neg;
+      for (int c : use)
+        if (outlier[c] && z[c] < 0.0 && !beside(neck_dirs, centre_dir[c])) neg.push_back(c);
+      std::sort(neg.begin(), neg.end(), [&](int a, int b) { return z[a] < z[b] || (z[a] == z[b] && a < b); });
+      std::vector<Vec3> weighted;  // of the new holes
+      for (int c : neg) {
+        int owner = -1;
+        for (std::size_t k = 0; k < holes.size() && owner < 0; ++k)
+          if ((holes[k] - centre_dir[c]).squaredNorm() < 9.0 / (m * m)) owner = static_cast<int>(k);
+        if (owner < 0 && static_cast<int>(holes.size()) < expected_holes) {
+          owner = static_cast<int>(holes.size());
+          holes.push_back(centre_dir[c]);
+          weighted.push_back(Vec3::Zero());
+        }
+        if (owner < 0) continue;
+        outlier[c] = 0;
+        --num_out;
+        if (owner >= static_cast<int>(modelled.size())) weighted[owner - modelled.size()] -= z[c] * centre_dir[c];
+      }
+      for (const Vec3& w : weighted) prior_holes->push_back(w.normalized());
+      removed = holes;
+    }
     for (int c : use) {
       if (!outlier[c]) continue;
       if (z[c] < 0.0 && !beside(holes, centre_dir[c])) holes.push_back(centre_dir[c]);
@@ -536,12 +695,17 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
     for (int h = static_cast<int>(holes.size()); h < expected_holes; ++h) {
       int best = -1;
       for (int c : use)
-        if (!outlier[c] && z[c] <= -kHoleZ * z_scale && (best < 0 || z[c] < z[best]) && !beside(removed, centre_dir[c]))
+        if (!outlier[c] && z[c] <= -kHoleZ * z_scale && (best < 0 || z[c] < z[best]) && !beside(removed, centre_dir[c]) &&
+            !beside(neck_dirs, centre_dir[c]))
           best = c;
       if (best < 0) break;
-      outlier[best] = 1;
       removed.push_back(centre_dir[best]);
-      ++num_out;
+      if (prior_holes) {
+        prior_holes->push_back(centre_dir[best]);
+      } else {
+        outlier[best] = 1;
+        ++num_out;
+      }
     }
   }
   if (num_out > 0 && 10 * num_out <= static_cast<int>(use.size())) {
@@ -606,7 +770,7 @@ NeighbourBall::NeighbourBall(double r, double s) : reach_(4.0 * s + 0.5), t0_(-r
 // update (or the next one predicted) is below 1e-4 voxel: typically 1.5 passes over the shell.
 template <typename T>
 bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
-              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, Vec3* centre,
+              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
               double* radius, double* centre_sigma, double* radius_sigma) {
   constexpr std::size_t kSubset = 2500;
   constexpr int kSubsetIterations = 12, kFullIterations = 4, kMaskedIterations = 3;
@@ -683,39 +847,95 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   table.Build(p(3), p(6), t_lo, t_hi);
   // Anomalies from the residuals of the subset fit, then refit; repeated once from the whole shell
   // with the refined parameters where the refit moved the centre or radius by more than 0.1 voxel
-  // (a start off by a few 0.1 voxel shows as spurious zones and patches).
+  // (a start off by a few 0.1 voxel shows as spurious zones and patches). With model_holes the
+  // expected holes MaskAnomalies finds are modelled (jointly fitted) instead of removed.
   const std::vector<ShellVoxel> all = model ? std::move(vox) : std::vector<ShellVoxel>();
   if (model) vox = all;
+  std::vector<MarkerHole> holes;
+  JointEq je;  // the last normal equations of the fit with holes
+  // Step from the normal equations with holes; < 0 as `step`. The holes' parameters are damped by
+  // 1e-3 of their curvature (a noise cell taken for a hole gives its box almost no constraint) and
+  // kept in bounds: the frame turns by at most 0.2 rad a step, a in [0.25, R/2], L in [0.25, R].
+  auto joint_step = [&](const JointEq& eq) {
+    Eigen::MatrixXd a = eq.jtj;
+    const double floor = 1e-12 * a.diagonal().head<7>().cwiseAbs().sum();
+    for (Eigen::Index k = 7; k < a.rows(); ++k) a(k, k) += 1e-3 * std::abs(a(k, k)) + floor;
+    const Eigen::LDLT<Eigen::MatrixXd> ldlt(a);
+    if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().array() > 0).all()) return -1.0;
+    const Eigen::VectorXd d = ldlt.solve(-eq.jtr);
+    if (!d.allFinite()) return -1.0;
+    p += d.head<7>();
+    p(6) = std::clamp(p(6), 0.2, 5.0);
+    for (std::size_t k = 0; k < holes.size(); ++k) {
+      MarkerHole& h = holes[k];
+      RotateHole(&h, std::clamp(d(7 + 4 * k), -0.2, 0.2), std::clamp(d(8 + 4 * k), -0.2, 0.2));
+      h.a = std::clamp(h.a + d(9 + 4 * k), kHoleMinSize, MaxHoleHalfWidth(p(3)));
+      h.depth = std::clamp(h.depth + d(10 + 4 * k), kHoleMinSize, MaxHoleDepth(p(3)));
+    }
+    return d.head<4>().norm();
+  };
+  // One step of the fit with holes over `set` (re-partitioned about the holes first).
+  auto hole_step = [&](std::vector<ShellVoxel>& set, double scale, bool newton) {
+    const std::size_t n_far = PartitionNearHoles(&set, p, holes);
+    je = AccumulateJoint(set, n_far, p, holes, table, scale, newton);
+    double moved = joint_step(je);
+    if (moved < 0 && newton) {
+      je = AccumulateJoint(set, n_far, p, holes, table, scale, false);
+      moved = joint_step(je);
+    }
+    return moved;
+  };
   for (int round = 0; round < (model ? 2 : 0); ++round) {
     table.Build(p(3), p(6), t_lo, t_hi);
+    std::vector<float> deficit;
+    std::vector<Vec3> modelled, found;
+    if (!holes.empty()) {
+      deficit.resize(all.size());
+      for (std::size_t i = 0; i < all.size(); ++i) {
+        const Vec3 e = FromCentre(all[i], p);
+        deficit[i] = static_cast<float>(NearAnyHole(e, p, holes) ? HoleDeficit(e, p, holes) : 0.0);
+      }
+      for (const MarkerHole& h : holes) modelled.push_back(h.d);
+    }
     const std::vector<char> drop =
-        MaskAnomalies(all, zone_of, zone_s, static_cast<int>(nb.size()), p, table, p(6), s_lo, s_max, expected_holes, buf);
+        MaskAnomalies(all, zone_of, zone_s, static_cast<int>(nb.size()), p, table, p(6), s_lo, s_max, expected_holes,
+                      buf, holes.empty() ? nullptr : &deficit, modelled, model_holes ? &found : nullptr);
+    for (const Vec3& d : found) holes.push_back(HoleAlong(d, kHoleStartHalfWidth, kHoleStartDepth));
     vox.clear();
     for (std::size_t i = 0; i < all.size(); ++i)
       if (!drop[i]) vox.push_back(all[i]);
     if (vox.size() < 200) return false;
-    if (vox.size() == all.size()) break;
+    if (vox.size() == all.size() && found.empty()) break;
     take_subset();
     const Vec4 start = p.head<4>();
-    const double scale = ResidualScale(subset, 1, p, table, buf);
-    for (int it = 0; it < kMaskedIterations; ++it) {
+    const double scale = holes.empty() ? ResidualScale(subset, 1, p, table, buf)
+                                       : ResidualScaleJoint(subset, p, holes, table, buf);
+    // New holes start from a nominal box: a few more iterations for their size.
+    const int iterations = found.empty() ? kMaskedIterations : kMaskedIterations + 3;
+    for (int it = 0; it < iterations; ++it) {
       if (it > 0) table.Build(p(3), p(6), t_lo, t_hi);
-      const double moved = step(Accumulate(subset, p, table, scale, false));
+      const double moved = holes.empty() ? step(Accumulate(subset, p, table, scale, false)) : hole_step(subset, scale, false);
       if (moved < 0 || std::abs(p(3) - r_shell) > 2.0 || p.head<3>().norm() > 2.0) return false;
-      if (moved < 1e-2) break;
+      if (moved < 1e-2 && (found.empty() || it >= 3)) break;
     }
-    if ((p.head<4>() - start).norm() < 0.1) break;
+    // Again from the whole shell where the refit moved; or, with holes modelled, where fewer than
+    // the expected were found: with one modelled, the second stands out of the residuals better.
+    const bool seek_holes = model_holes && !found.empty() && static_cast<int>(holes.size()) < expected_holes;
+    if ((p.head<4>() - start).norm() < 0.1 && !seek_holes) break;
   }
   // Newton steps on the whole shell with the scale fixed (one objective, quadratic convergence: two
   // passes from the subset's optimum); an IRLS step where the Tukey curvature is not positive definite.
   table.Build(p(3), p(6), t_lo, t_hi);
-  const double scale = ResidualScale(subset, 1, p, table, buf);
+  const double scale = holes.empty() ? ResidualScale(subset, 1, p, table, buf)
+                                     : ResidualScaleJoint(subset, p, holes, table, buf);
   NormalEq ne;
   double prev = 0.0;
   for (int it = 0; it < kFullIterations; ++it) {
     if (it > 0) table.Build(p(3), p(6), t_lo, t_hi);
     double moved = -1.0;
-    if (it == 1) {
+    if (!holes.empty()) {
+      moved = hole_step(vox, scale, true);  // (no chord step: the holes' parameters move more)
+    } else if (it == 1) {
       // Chord step: the new gradient with the last curvature, which has barely changed after a
       // step of a few 0.01 voxel (about half the cost of a Newton pass, error ~ product of steps).
       const NormalEq g = Accumulate<false>(vox, p, table, scale, true);
@@ -736,17 +956,32 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
     if (moved < 1e-4 || (it > 0 && moved * moved < 1e-4 * prev)) break;
     prev = moved;
   }
+  for (const MarkerHole& h : holes)
+    if (h.a >= MaxHoleHalfWidth(p(3)) || h.depth >= MaxHoleDepth(p(3)))
+      return VoxelFit(v, smp, nb, balls, sigma, model, expected_holes, false, centre, radius, centre_sigma, radius_sigma);
+  const double n_in = holes.empty() ? ne.n : je.n;
+  const int k_all = 7 + 4 * static_cast<int>(holes.size());
   // Accepted moves: 1 voxel from a profile fit, 2 with modelled neighbours (starts from too few profiles).
   // (from the last shell's origin; with the model also at most max_total from the start).
   const double accept = model ? 2.0 : 1.0;
-  if (!p.allFinite() || p.head<3>().norm() > accept || std::abs(p(3) - r_shell) > accept || p(5) < 0.5 || ne.n <= 7)
+  if (!p.allFinite() || p.head<3>().norm() > accept || std::abs(p(3) - r_shell) > accept || p(5) < 0.5 || n_in <= k_all)
     return false;  // the profile fit stands where the voxel model does not converge nearby
   if ((origin + p.head<3>() - *centre).norm() > (model ? max_total : accept) ||
       std::abs(p(3) - *radius) > (model ? max_total : accept))
     return false;
-  // M-estimator covariance (Huber 1981): s^2 H^-1 with s^2 = n sum psi^2 / ((n - 7) sum psi').
-  const double s2 = ne.n * ne.sum_psi2 / ((ne.n - 7.0) * std::max(1e-12, ne.sum_dpsi));
-  const Mat7 cov = s2 * ne.jtj.inverse();
+  // M-estimator covariance (Huber 1981): s^2 H^-1 with s^2 = n sum psi^2 / ((n - k) sum psi'); with
+  // holes the sphere's block of the joint inverse (the holes' parameters marginalised).
+  Eigen::Matrix4d cov;
+  if (holes.empty()) {
+    const double s2 = ne.n * ne.sum_psi2 / ((ne.n - 7.0) * std::max(1e-12, ne.sum_dpsi));
+    cov = (s2 * ne.jtj.inverse()).topLeftCorner<4, 4>();
+  } else {
+    const double s2 = je.n * je.sum_psi2 / ((je.n - k_all) * std::max(1e-12, je.sum_dpsi));
+    Eigen::MatrixXd a = je.jtj;
+    const double floor = 1e-12 * a.diagonal().head<7>().cwiseAbs().sum();
+    for (Eigen::Index k = 7; k < a.rows(); ++k) a(k, k) += 1e-3 * std::abs(a(k, k)) + floor;
+    cov = (s2 * a.ldlt().solve(Eigen::MatrixXd::Identity(k_all, k_all))).topLeftCorner<4, 4>();
+  }
   *centre = origin + p.head<3>();
   *radius = p(3);
   *centre_sigma = std::sqrt(std::max(0.0, (cov(0, 0) + cov(1, 1) + cov(2, 2)) / 3.0));
@@ -755,13 +990,13 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
 }
 
 template bool VoxelFit(const Volume<std::uint8_t>& v, const Sampler<std::uint8_t>& smp, const std::vector<Neighbour>& nb,
-              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, Vec3* centre,
+              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
               double* radius, double* centre_sigma, double* radius_sigma);
 template bool VoxelFit(const Volume<std::uint16_t>& v, const Sampler<std::uint16_t>& smp, const std::vector<Neighbour>& nb,
-              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, Vec3* centre,
+              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
               double* radius, double* centre_sigma, double* radius_sigma);
 template bool VoxelFit(const Volume<float>& v, const Sampler<float>& smp, const std::vector<Neighbour>& nb,
-              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, Vec3* centre,
+              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
               double* radius, double* centre_sigma, double* radius_sigma);
 
 }  // namespace tomosinter::refine_detail

@@ -71,7 +71,8 @@ bool UseVectorKernel(bool enable);
 
 template <typename T>
 bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
-              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, Vec3* centre,
+              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes,
+              Vec3* centre,
               double* radius, double* centre_sigma, double* radius_sigma);
 
 }  // namespace tomosinter::refine_detail
