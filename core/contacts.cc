@@ -1,5 +1,6 @@
 #include "core/contacts.h"
 
+#include <limits>
 #include <utility>
 
 namespace tomosinter {
@@ -10,6 +11,7 @@ void ContactSet::clear() {
   overlap_m.clear();
   neck_radius_m.clear();
   flags.clear();
+  evidence.clear();
 }
 
 void ContactSet::reserve(std::int64_t n) {
@@ -28,6 +30,7 @@ std::int64_t ContactSet::Add(ParticleId pi, ParticleId pj, double overlap, doubl
   overlap_m.push_back(overlap);
   neck_radius_m.push_back(neck);
   flags.push_back(f);
+  if (!evidence.empty()) evidence.push_back(std::numeric_limits<double>::quiet_NaN());
   return size() - 1;
 }
 

@@ -24,6 +24,10 @@ class ContactSet {
   std::vector<double> overlap_m;      // h, > 0 when overlapping, < 0 a gap
   std::vector<double> neck_radius_m;  // a, 0 if no neck measured
   std::vector<std::uint32_t> flags;   // ContactFlag bits
+  // Segmentation: 2 ln B of the connected (neck) against the separated (gap) model of the pair's link
+  // (segmentation/necks.h; >= 6 is strong evidence for a neck, < 0 favours a gap; NaN where the link
+  // was not measured). Empty, or one entry per contact (Add appends NaN when it is not empty).
+  std::vector<double> evidence;
 };
 
 }  // namespace tomosinter

@@ -105,7 +105,8 @@ ParticleSet ReadParticles(hid_t g) {
 
 void WriteContacts(hid_t g, const ContactSet& c) {
   const std::size_t n = c.i.size();
-  if (c.j.size() != n || c.overlap_m.size() != n || c.neck_radius_m.size() != n || c.flags.size() != n) {
+  if (c.j.size() != n || c.overlap_m.size() != n || c.neck_radius_m.size() != n || c.flags.size() != n ||
+      (!c.evidence.empty() && c.evidence.size() != n)) {
     throw InputError(h5::FileName(g) + ": contact arrays differ in length; not written");
   }
   Column(g, "i", c.i, "");
@@ -113,7 +114,12 @@ void WriteContacts(hid_t g, const ContactSet& c) {
   Column(g, "overlap", c.overlap_m, "m");
   Column(g, "neck_radius", c.neck_radius_m, "m");
   Column(g, "flags", c.flags, "");
-  h5::WriteAttribute(g, "columns", std::vector<std::string>{"i", "j", "overlap", "neck_radius", "flags"});
+  std::vector<std::string> columns{"i", "j", "overlap", "neck_radius", "flags"};
+  if (!c.evidence.empty()) {
+    Column(g, "evidence", c.evidence, "");
+    columns.push_back("evidence");
+  }
+  h5::WriteAttribute(g, "columns", columns);
   h5::WriteAttribute(g, "count", static_cast<std::int64_t>(n));
 }
 
@@ -125,6 +131,7 @@ ContactSet ReadContacts(hid_t g) {
   c.overlap_m = ReadColumn<double>(g, "overlap", n);
   c.neck_radius_m = ReadColumn<double>(g, "neck_radius", n);
   c.flags = ReadColumn<std::uint32_t>(g, "flags", n);
+  if (h5::Exists(g, "evidence")) c.evidence = ReadColumn<double>(g, "evidence", n);  // optional (schema 1.x)
   return c;
 }
 

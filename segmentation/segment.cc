@@ -355,12 +355,15 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
     sum.num_poor_fit += (r.flags & kParticlePoorFit) ? 1 : 0;
     sum.num_touching_border += (r.flags & kParticleTouchesBorder) ? 1 : 0;
   }
+  std::vector<double> evidence(static_cast<std::size_t>(scan.contacts.size()), std::numeric_limits<double>::quiet_NaN());
   for (const auto& c : contacts) {
     scan.contacts.Add(static_cast<ParticleId>(c.i), static_cast<ParticleId>(c.j), c.overlap_vox * vs,
                       c.neck_radius_vox * vs, c.flags);
+    evidence.push_back(c.measured ? c.evidence : std::numeric_limits<double>::quiet_NaN());
     sum.num_contacts += (c.flags & kContactNeck) ? 1 : 0;
     sum.num_ambiguous += (c.flags & kContactAmbiguous) ? 1 : 0;
   }
+  scan.contacts.evidence = std::move(evidence);
   sum.num_particles = ps.size();
 
   // Density and coordination.

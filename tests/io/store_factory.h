@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "core/scan.h"
@@ -59,6 +60,10 @@ inline Scan RandomScan(int index, int n, unsigned seed, bool with_quality = true
   s.info.source = "/data/series/scan_" + std::to_string(index) + ".h5:/entry/data";
   s.particles = RandomParticles(n, seed, with_quality);
   s.contacts = RandomContacts(s.particles, seed + 1);
+  if (with_quality) {  // a measured scan's contacts carry the neck evidence (NaN: link not measured)
+    for (std::int64_t k = 0; k < s.contacts.size(); ++k)
+      s.contacts.evidence.push_back(k % 5 == 4 ? std::numeric_limits<double>::quiet_NaN() : -3.0 + 2.5 * k);
+  }
   s.markers = RandomMarkers(s.particles, seed + 2);
   s.density_voxels = 0.6 + 0.01 * index;
   s.density_particles = 0.61 + 0.01 * index;

@@ -52,6 +52,11 @@ void ExpectSameScan(const Scan& a, const Scan& b) {
   EXPECT_EQ(a.contacts.overlap_m, b.contacts.overlap_m);
   EXPECT_EQ(a.contacts.neck_radius_m, b.contacts.neck_radius_m);
   EXPECT_EQ(a.contacts.flags, b.contacts.flags);
+  ASSERT_EQ(a.contacts.evidence.size(), b.contacts.evidence.size());
+  for (std::size_t k = 0; k < a.contacts.evidence.size(); ++k) {
+    if (std::isnan(a.contacts.evidence[k])) EXPECT_TRUE(std::isnan(b.contacts.evidence[k])) << k;
+    else EXPECT_EQ(a.contacts.evidence[k], b.contacts.evidence[k]) << k;
+  }
   EXPECT_EQ(a.markers.particle, b.markers.particle);
   EXPECT_EQ(a.markers.direction_body, b.markers.direction_body);
   EXPECT_EQ(a.markers.width_m, b.markers.width_m);

@@ -99,6 +99,13 @@ TEST(SegmentationScan, NeckedLatticeAccuracy) {
   EXPECT_EQ(tp, scene.contacts.size());
   EXPECT_EQ(fp, 0);
   EXPECT_LT(std::sqrt(se_a / std::max(tp, 1)), 0.5);
+  // Each contact carries the evidence its decision rests on (a neck needs 2 ln B >= 6; an ambiguous
+  // pair has less, or a waist under the counting limit; NaN where the link was not measured).
+  ASSERT_EQ(res.scan.contacts.evidence.size(), static_cast<std::size_t>(res.scan.contacts.size()));
+  for (std::int64_t c = 0; c < res.scan.contacts.size(); ++c)
+    if (res.scan.contacts.flags[c] & kContactNeck) {
+      EXPECT_GE(res.scan.contacts.evidence[c], 6.0) << c;
+    }
   // Density in the ROI: truth from the rendered solid fraction.
   phantom::RenderOptions ro = scene.render;
   ro.apply_imaging = false;
