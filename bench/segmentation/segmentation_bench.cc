@@ -75,6 +75,8 @@ struct NeckScore {
   int missed_border = 0;     // missed, at a sphere flagged as touching the volume's faces
   int missed_ambiguous = 0;  // missed elsewhere, flagged ambiguous
   int missed_bridges = 0;    // of those, necks whose spheres do not overlap in the truth (a fillet across a gap)
+  int missed_ev_2_6 = 0, missed_ev_0_2 = 0, missed_ev_neg = 0;  // the ambiguous misses by 2 ln B
+  double max_ev_no_neck = -1e30;  // strongest evidence of a detected pair the truth has no neck for
 };
 NeckScore ScoreNecks(const ParticleSet& truth, const ContactSet& truth_contacts, const ParticleSet& det,
                      const ContactSet& det_contacts, double vs) {
@@ -97,9 +99,17 @@ NeckScore ScoreNecks(const ParticleSet& truth, const ContactSet& truth_contacts,
     }
   for (const auto& [k, a] : neck_of) s.truth += a >= 1.5;
   std::map<std::int64_t, std::uint32_t> flags_of;  // truth pair -> detected contact's flags
+  std::map<std::int64_t, double> evidence_of;       // truth pair -> detected contact's evidence
+  const bool has_ev = det_contacts.evidence.size() == static_cast<std::size_t>(det_contacts.size());
   for (std::int64_t c = 0; c < det_contacts.size(); ++c) {
     const std::int64_t di = det.IndexOf(det_contacts.i[c]), dj = det.IndexOf(det_contacts.j[c]);
-    if (to_truth[di] >= 0 && to_truth[dj] >= 0) flags_of[key(to_truth[di], to_truth[dj])] = det_contacts.flags[c];
+    const double ev = has_ev ? det_contacts.evidence[c] : std::nan("");
+    if (to_truth[di] >= 0 && to_truth[dj] >= 0) {
+      const std::int64_t k = key(to_truth[di], to_truth[dj]);
+      flags_of[k] = det_contacts.flags[c];
+      evidence_of[k] = ev;
+      if (neck_of.count(k) == 0 && std::isfinite(ev)) s.max_ev_no_neck = std::max(s.max_ev_no_neck, ev);
+    }
   }
   std::vector<std::uint32_t> truth_flags(truth.size(), 0);  // particle flags of the matched detection
   for (std::int64_t k = 0; k < det.size(); ++k)
@@ -110,8 +120,13 @@ NeckScore ScoreNecks(const ParticleSet& truth, const ContactSet& truth_contacts,
     if (f != flags_of.end() && (f->second & kContactNeck)) continue;
     const std::int64_t ti = k / 1000003, tj = k % 1000003;
     if ((truth_flags[ti] | truth_flags[tj]) & kParticleTouchesBorder) ++s.missed_border;
-    else if (f != flags_of.end() && (f->second & kContactAmbiguous))
+    else if (f != flags_of.end() && (f->second & kContactAmbiguous)) {
       ++s.missed_ambiguous, s.missed_bridges += overlap_of[k] <= 0.0;
+      const double ev = evidence_of[k];
+      if (ev >= 2.0) ++s.missed_ev_2_6;
+      else if (ev >= 0.0) ++s.missed_ev_0_2;
+      else if (ev < 0.0) ++s.missed_ev_neg;
+    }
   }
   for (std::int64_t c = 0; c < det_contacts.size(); ++c) {
     if (!(det_contacts.flags[c] & kContactNeck)) continue;
@@ -228,10 +243,11 @@ void IndependentCases(bool model_neighbours, const std::string& only) {
         const Errors e = Compare(scene.particles, res.scan.particles, 1e-6);
         const NeckScore ns = ScoreNecks(scene.particles, scene.contacts, res.scan.particles, res.scan.contacts, 1e-6);
         std::printf("  %-12s blur %.1f snr %4.0f: %d/%d extra %d  centre %.4f (median %.4f, max %.3f)  radius %.4f  refine %.2f s CPU"
-                    "  necks a>=1.5: %d/%d found (missed: %d at the faces, %d ambiguous of which %d bridge a gap), %d false of %d confirmed\n",
+                    "  necks a>=1.5: %d/%d found (missed: %d at the faces, %d ambiguous of which %d bridge a gap; 2 ln B of those"
+                    " 2..6 / 0..2 / < 0: %d / %d / %d), %d false of %d confirmed, strongest pair without a truth neck 2 ln B = %.2f\n",
                     c.name, blur, snr, e.found, e.truth, e.extra, e.centre_rms, e.centre_p50, e.centre_max, e.radius_rms,
                     res.summary.cpu_s.at("refine"), ns.found, ns.truth, ns.missed_border, ns.missed_ambiguous, ns.missed_bridges,
-                    ns.false_necks, ns.confirmed);
+                    ns.missed_ev_2_6, ns.missed_ev_0_2, ns.missed_ev_neg, ns.false_necks, ns.confirmed, ns.max_ev_no_neck);
         std::fflush(stdout);
       }
 }
