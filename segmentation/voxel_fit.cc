@@ -231,6 +231,8 @@ struct ModelAt {  // the parameters stage 1 needs
   }
 }
 #if defined(__GNUC__) && defined(__x86_64__)
+static_assert(sizeof(ShellVoxel) == 5 * sizeof(float), "ColumnsAvx2 gathers ShellVoxel fields at a stride of 5 floats");
+static_assert(sizeof(BallValue) == 4 * sizeof(double), "ColumnsAvx2 loads a BallTable node as 4 doubles");
 // Stage 1, four voxels at a time (the same arithmetic as ColumnsScalar), the rest one at a time.
 [[gnu::target("avx2,fma")]] inline void ColumnsAvx2(const ShellVoxel* block, int m, const ModelAt& mp,
                                                    const BallTable& table, BlockColumns* bc) {
