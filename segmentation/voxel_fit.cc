@@ -697,14 +697,13 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
     for (int h = static_cast<int>(holes.size()); h < expected_holes; ++h) {
       int best = -1;
       for (int c : use)
-        if (!outlier[c] && z[c] <= -kHoleZ * z_scale && (best < 0 || z[c] < z[best]) && !beside(removed, centre_dir[c]) &&
-            !beside(neck_dirs, centre_dir[c]))
+        if (!outlier[c] && z[c] <= -kHoleZ * z_scale && (best < 0 || z[c] < z[best]) && !beside(removed, centre_dir[c]))
           best = c;
       if (best < 0) break;
       removed.push_back(centre_dir[best]);
-      if (prior_holes) {
+      if (prior_holes && !beside(neck_dirs, centre_dir[best])) {
         prior_holes->push_back(centre_dir[best]);
-      } else {
+      } else {  // removed (beside a neck zone a box is not the model: masked as without model_markers)
         outlier[best] = 1;
         ++num_out;
       }
