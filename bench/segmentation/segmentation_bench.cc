@@ -202,7 +202,8 @@ bool ReadCachedScan(const std::string& path, AnyVolume* scan) {
 
 // Independent cases: lattices of R = 8, 15, 30 and random (force-biased) sintered packings of
 // R = 10 and 15 (packing_scene.h: random neighbour directions, 6-10 contacts, Coble necks
-// a/R 0.2-0.5), two marker holes per sphere, at every blur and SNR of the range.
+// a/R 0.2-0.5), and isolated spheres of R = 8 and 12 (a loose powder: no necks), two marker holes per
+// sphere, at every blur and SNR of the range.
 void IndependentCases(bool model_neighbours, const std::string& only) {
   std::printf("independent cases (two markers per sphere, refine.model_neighbours = %d): case blur snr -> found/truth, extra, centre rms, radius rms (vox; spheres not cut by the faces), refine CPU s\n",
               model_neighbours ? 1 : 0);
@@ -212,9 +213,11 @@ void IndependentCases(bool model_neighbours, const std::string& only) {
     const char* name;
     bool packing;
     double radius;
+    bool isolated = false;  // 16 spheres 6 voxels apart: the marker holes' effect without necks
   };
   const Case cases[] = {{"lattice R 8", false, 8.0},  {"lattice R 15", false, 15.0}, {"lattice R 30", false, 30.0},
-                        {"packing R 10", true, 10.0}, {"packing R 15", true, 15.0}};
+                        {"packing R 10", true, 10.0}, {"packing R 15", true, 15.0}, {"isolated R 8", false, 8.0, true},
+                        {"isolated R 12", false, 12.0, true}};
   for (const Case& c : cases)
     for (double blur : {0.7, 1.0, 1.5})
       for (double snr : {5.0, 10.0, 20.0}) {
@@ -231,6 +234,12 @@ void IndependentCases(bool model_neighbours, const std::string& only) {
           po.snr = snr;
           po.seed = 5;
           scene = testing::MakePacking(po);
+        } else if (c.isolated) {
+          const auto e = static_cast<std::int64_t>(std::ceil(4 * (2.2 * c.radius + 6.0) + 8.0));
+          const auto thin = static_cast<std::int64_t>(std::ceil(2.2 * c.radius + 16.0));
+          scene = testing::MakeLattice({thin, e, e}, 1, 4, 4, c.radius, 0.1, 0.5, 6.0, 6.0, 2, 17);
+          scene.render.imaging.psf_sigma_vox = blur;
+          scene.render.imaging.snr = snr;
         } else {
           const int nx = c.radius > 20 ? 2 : 4, ny = c.radius > 20 ? 2 : 3;
           const auto e = static_cast<std::int64_t>(std::ceil(nx * (2.1 * c.radius + 3.0) + 8.0));
