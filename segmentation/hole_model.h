@@ -63,9 +63,9 @@ struct MarkerHole {
   double depth = 2.0;  // L (voxels)
   // The hole's reach from its box (voxels): beyond this the blurred value is below Phi(-4).
   double Reach(double sigma) const { return 4.0 * sigma + 0.5; }
-  // Whether the point e (from the centre) can see the hole: within Reach of its box.
-  bool Near(const Vec3& e, double r, double sigma) const {
-    const double reach = Reach(sigma);
+  // Whether the point e (from the centre) can see the hole: within Reach (+ margin) of its box.
+  bool Near(const Vec3& e, double r, double sigma, double margin = 0.0) const {
+    const double reach = Reach(sigma) + margin;
     const double s = e.dot(d);
     if (s < r - depth - reach || s > r + reach) return false;
     return std::abs(e.dot(t1)) < a + reach && std::abs(e.dot(t2)) < a + reach;

@@ -199,6 +199,8 @@ struct NormalEq {
 // bits (fused multiply-adds, and the summation order follows the vector width), as they would
 // between compilers; `tests/segmentation/refine_test.cc` checks the two agree.
 constexpr int kAccumulateBlock = 64;
+// 1 / c^2 of the Tukey loss at c = 4.685 robust scales (95 % efficiency); 0 (least squares) for scale 0.
+double TukeyInvC2(double scale) { return scale > 0 ? 1.0 / (4.685 * 4.685 * scale * scale) : 0.0; }
 struct BlockColumns {
   alignas(32) double jac[7][kAccumulateBlock], wj[7][kAccumulateBlock], wr[kAccumulateBlock];
   double n = 0.0, sum_psi2 = 0.0, sum_dpsi = 0.0;
@@ -306,7 +308,7 @@ template <bool kHessian, bool kAvx2>
 [[gnu::always_inline]] inline NormalEq AccumulateBody(const ShellVoxel* vox, std::size_t count, const Vec7& p,
                                                      const BallTable& table, double scale, bool newton) {
   double h[28] = {}, g[7] = {};
-  const ModelAt mp{p(0), p(1), p(2), p(3), p(4), p(5), scale > 0 ? 1.0 / (4.685 * 4.685 * scale * scale) : 0.0,
+  const ModelAt mp{p(0), p(1), p(2), p(3), p(4), p(5), TukeyInvC2(scale),
                    newton ? 1.0 : 0.0};
   BlockColumns bc;
   for (std::size_t i0 = 0; i0 < count; i0 += kAccumulateBlock) {
@@ -395,12 +397,8 @@ const GaussCdfTable& Gauss() {
 }
 Vec3 FromCentre(const ShellVoxel& q, const Vec7& p) { return Vec3(q.dx - p(0), q.dy - p(1), q.dz - p(2)); }
 bool NearAnyHole(const Vec3& e, const Vec7& p, const std::vector<MarkerHole>& holes) {
-  for (const MarkerHole& h : holes) {
-    MarkerHole wide = h;
-    wide.a += kHoleNearMargin;
-    wide.depth += kHoleNearMargin;
-    if (wide.Near(e, p(3) + kHoleNearMargin, p(6))) return true;
-  }
+  for (const MarkerHole& h : holes)
+    if (h.Near(e, p(3), p(6), kHoleNearMargin)) return true;
   return false;
 }
 // Moves the voxels that may see a hole to the end of *vox; returns how many others lead.
@@ -432,7 +430,7 @@ JointEq AccumulateJoint(const std::vector<ShellVoxel>& vox, std::size_t n_far, c
   je.jtj.topLeftCorner<7, 7>() = far.jtj;
   je.jtr.head<7>() = far.jtr;
   je.n = far.n, je.sum_psi2 = far.sum_psi2, je.sum_dpsi = far.sum_dpsi;
-  const double inv_c2 = scale > 0 ? 1.0 / (4.685 * 4.685 * scale * scale) : 0.0;
+  const double inv_c2 = TukeyInvC2(scale);
   const double pb = p(5);
   Eigen::VectorXd j(k_all);
   Eigen::MatrixXd h_near = Eigen::MatrixXd::Zero(k_all, k_all);
@@ -476,26 +474,14 @@ JointEq AccumulateJoint(const std::vector<ShellVoxel>& vox, std::size_t n_far, c
   je.jtj += h_near.selfadjointView<Eigen::Lower>();
   return je;
 }
-// Robust residual scale of the model with holes (as ResidualScale).
-double ResidualScaleJoint(const std::vector<ShellVoxel>& vox, const Vec7& p, const std::vector<MarkerHole>& holes,
-                          const BallTable& table, std::vector<double>& buf) {
+// Robust residual scale (1.4826 MAD about 0) of the voxels, of the model with `holes` (may be empty).
+double ResidualScale(const std::vector<ShellVoxel>& vox, const Vec7& p, const BallTable& table,
+                     const std::vector<MarkerHole>& holes, std::vector<double>& buf) {
   buf.clear();
   for (const ShellVoxel& q : vox) {
     const Vec3 e = FromCentre(q, p);
-    const double m = NearAnyHole(e, p, holes) ? HoleDeficit(e, p, holes) : 0.0;
+    const double m = !holes.empty() && NearAnyHole(e, p, holes) ? HoleDeficit(e, p, holes) : 0.0;
     buf.push_back(std::abs(p(4) + p(5) * (table.At(e.norm() - p(3)).f + q.g - m) - q.f));
-  }
-  return std::max({1e-4, 0.01 * std::abs(p(5)), 1.4826 * Median(buf)});
-}
-
-// Robust residual scale (1.4826 MAD about 0) over voxels[0], voxels[stride], ...
-double ResidualScale(const std::vector<ShellVoxel>& vox, std::size_t stride, const Vec7& p, const BallTable& table,
-                     std::vector<double>& buf) {
-  buf.clear();
-  for (std::size_t i = 0; i < vox.size(); i += stride) {
-    const ShellVoxel& q = vox[i];
-    const double u = Vec3(q.dx - p(0), q.dy - p(1), q.dz - p(2)).norm();
-    buf.push_back(std::abs(p(4) + p(5) * (table.At(u - p(3)).f + q.g) - q.f));
   }
   // Floored at 1 % of the contrast B, the blurred-ball model's own accuracy (as in MaskAnomalies):
   // on noise-free or very clean data the MAD of the residuals is ~2e-4 of the contrast, the Tukey
@@ -803,6 +789,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   const double t_lo = -band - 2.5, t_hi = band + 2.5;
   BallTable table;
   std::vector<double> buf;
+  std::vector<MarkerHole> holes;  // modelled marker holes (model_holes; found after the subset fit)
   // Step from the normal equations; < 0 when they are singular or not positive definite.
   auto step = [&](const NormalEq& ne) {
     const Eigen::LDLT<Mat7> ldlt(ne.jtj);
@@ -828,7 +815,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
     bool drifted = false;
     for (int it = 0; it < kSubsetIterations; ++it) {
       table.Build(p(3), p(6), t_lo, t_hi);
-      const double scale = it < 2 ? 0.0 : ResidualScale(subset, 1, p, table, buf);
+      const double scale = it < 2 ? 0.0 : ResidualScale(subset, p, table, holes, buf);
       const double moved = step(Accumulate(subset, p, table, scale, false));
       if (moved < 0) return false;
       if (std::abs(p(3) - r_shell) > 2.0 || p.head<3>().norm() > 2.0) {
@@ -852,7 +839,6 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   // expected holes MaskAnomalies finds are modelled (jointly fitted) instead of removed.
   const std::vector<ShellVoxel> all = model ? std::move(vox) : std::vector<ShellVoxel>();
   if (model) vox = all;
-  std::vector<MarkerHole> holes;
   JointEq je;  // the last normal equations of the fit with holes
   // Step from the normal equations with holes; < 0 as `step`. The holes' parameters are damped by
   // 1e-3 of their curvature (a noise cell taken for a hole gives its box almost no constraint) and
@@ -909,8 +895,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
     if (vox.size() == all.size() && found.empty()) break;
     take_subset();
     const Vec4 start = p.head<4>();
-    const double scale = holes.empty() ? ResidualScale(subset, 1, p, table, buf)
-                                       : ResidualScaleJoint(subset, p, holes, table, buf);
+    const double scale = ResidualScale(subset, p, table, holes, buf);
     // New holes start from a nominal box: a few more iterations for their size.
     const int iterations = found.empty() ? kMaskedIterations : kMaskedIterations + 3;
     for (int it = 0; it < iterations; ++it) {
@@ -927,8 +912,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   // Newton steps on the whole shell with the scale fixed (one objective, quadratic convergence: two
   // passes from the subset's optimum); an IRLS step where the Tukey curvature is not positive definite.
   table.Build(p(3), p(6), t_lo, t_hi);
-  const double scale = holes.empty() ? ResidualScale(subset, 1, p, table, buf)
-                                     : ResidualScaleJoint(subset, p, holes, table, buf);
+  const double scale = ResidualScale(subset, p, table, holes, buf);
   NormalEq ne;
   double prev = 0.0;
   for (int it = 0; it < kFullIterations; ++it) {

@@ -132,12 +132,18 @@ TEST(SegmentationRefine, VoxelFitKernelsAgree) {
   const bool available = refine_detail::UseVectorKernel(false);
   const auto portable = RefineSpheres(v, cand, g, o, nullptr, nullptr);
   refine_detail::UseVectorKernel(true);
-  if (!available) GTEST_SKIP() << "no AVX2/FMA on this CPU: one kernel only";
+  // The portable kernel's fits are fits on every CPU; the comparison needs the other kernel.
+  ASSERT_EQ(portable.size(), s.size());
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    ASSERT_TRUE(portable[i].valid) << i;
+    EXPECT_LT((portable[i].centre_vox - s[i].centre_vox).norm(), 0.1) << i;
+    EXPECT_NEAR(portable[i].radius_vox, s[i].radius_vox, 0.1) << i;
+  }
+  if (!available) GTEST_SKIP() << "no AVX2/FMA on this CPU: the portable kernel only (checked above)";
   const auto vector = RefineSpheres(v, cand, g, o, nullptr, nullptr);
   ASSERT_EQ(portable.size(), vector.size());
   for (std::size_t i = 0; i < s.size(); ++i) {
-    ASSERT_TRUE(portable[i].valid && vector[i].valid) << i;
-    EXPECT_LT((portable[i].centre_vox - s[i].centre_vox).norm(), 0.1) << i;  // both fits are fits
+    ASSERT_TRUE(vector[i].valid) << i;
     EXPECT_LT((portable[i].centre_vox - vector[i].centre_vox).norm(), 1e-6) << i;
     EXPECT_NEAR(portable[i].radius_vox, vector[i].radius_vox, 1e-6) << i;
     EXPECT_NEAR(portable[i].centre_sigma_vox, vector[i].centre_sigma_vox, 1e-6 * portable[i].centre_sigma_vox) << i;
