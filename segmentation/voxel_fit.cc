@@ -13,7 +13,9 @@
 #endif
 
 #include "core/units.h"
+#include "segmentation/cube_map.h"
 #include "segmentation/hole_model.h"
+#include "segmentation/hole_search.h"
 #include "segmentation/sampler.h"
 
 
@@ -491,26 +493,6 @@ double ResidualScale(const std::vector<ShellVoxel>& vox, const Vec7& p, const Ba
   return std::max({1e-4, 0.01 * std::abs(p(5)), 1.4826 * Median(buf)});
 }
 
-// Cube-map cell of a direction (n x n cells per face) and the unit direction of a cell's centre.
-int CubeCell(double x, double y, double z, int n) {
-  const double ax = std::abs(x), ay = std::abs(y), az = std::abs(z);
-  int face;
-  double u, w, m;
-  if (ax >= ay && ax >= az) face = x > 0 ? 0 : 1, m = ax, u = y, w = z;
-  else if (ay >= az) face = y > 0 ? 2 : 3, m = ay, u = x, w = z;
-  else face = z > 0 ? 4 : 5, m = az, u = x, w = y;
-  if (m <= 0) return 0;
-  const int iu = std::clamp(static_cast<int>((u / m + 1.0) * 0.5 * n), 0, n - 1);
-  const int iw = std::clamp(static_cast<int>((w / m + 1.0) * 0.5 * n), 0, n - 1);
-  return (face * n + iu) * n + iw;
-}
-Vec3 CubeCellCentre(int cell, int n) {
-  const int face = cell / (n * n), iu = (cell / n) % n, iw = cell % n;
-  const double u = (iu + 0.5) * 2.0 / n - 1.0, w = (iw + 0.5) * 2.0 / n - 1.0, sg = face % 2 == 0 ? 1.0 : -1.0;
-  Vec3 d = face < 2 ? Vec3(sg, u, w) : face < 4 ? Vec3(u, sg, w) : Vec3(u, w, sg);
-  return d.normalized();
-}
-
 // Flags the shell voxels where the sphere-plus-neighbours model cannot hold, found from the residuals
 // (data - model) of the current fit p.
 // 1. Neck zones: per neighbour k, the residuals binned by s (0.5 voxel bins; s <= 0 is the lens,
@@ -629,25 +611,40 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
   }
   // 3. Expected holes: a marker hole of 2.5 x 3.5 voxels at blur 1.5 and SNR 10 shows at only 3-5
   //    sigmas per cell, below the test above, yet biases the centre by ~0.03 voxel (R 8 lattice: 0.039
-  //    / 0.063 / 0.096 voxel with 0 / 1 / 2 holes per sphere). Where the experiment drilled holes,
-  //    up to `expected_holes` of the most negative cells (deficits: a hole removes solid) below
-  //    -kHoleZ robust sigmas and not beside a removed cell are removed as well. With no hole there,
-  //    it costs a cell of noise: 0.039 -> 0.040 voxel on the hole-free lattice.
-  //    Deficits the test above already removed count as holes found (cells beside each other as one).
-  constexpr double kHoleZ = 2.5;
+  //    / 0.063 / 0.096 voxel with 0 / 1 / 2 holes per sphere). Where the experiment drilled holes, up
+  //    to `expected_holes` are sought with the matched filter of a hole (hole_search.h: the whole
+  //    blurred footprint weighed by the template, not the cells' sums, which split a hole over 2-4
+  //    cells) and removed: the most negative local minima below -kHoleZ robust sigmas of the scores,
+  //    not beside a removed cell or a hole found before. Deficits the test above already removed
+  //    count as holes found (cells beside each other as one).
+  //    Beyond the expected count, a deficit of a hole's shape stronger than kStrongZ (not noise: the
+  //    sphere's noise extremes stay within ~-3.5) is removed too: a neighbour's hole opening beside
+  //    the sphere, or an outlier cell above that was not a hole, would otherwise keep a hole of the
+  //    sphere's own in the fit (on the R 8 lattice at blur 1.5 such a cell took the place of the
+  //    second hole, which then moved the centre by 0.14 voxel).
+  constexpr double kHoleZ = 3.5, kStrongZ = 5.0;
+  struct Cut {
+    Vec3 dir;
+    double reach;  // chord on the unit sphere
+  };
+  std::vector<Cut> cuts;  // directions whose voxels are removed, besides the outlier cells
   if (expected_holes > 0 && z_scale > 0.0) {
-    // Within 1.5 cell widths of any of `dirs` (cells beside each other).
-    const auto beside = [&](const std::vector<Vec3>& dirs, const Vec3& d) {
+    // Within 1.5 cell widths of any of `dirs` (cells beside each other), or within the footprint
+    // 2 a + 2 sigma of a hole of half-width a.
+    const auto beside = [&](const std::vector<Vec3>& dirs, const Vec3& d, double a = 0.0) {
+      const double r2 = std::max(9.0 / (m * m), std::pow((2.0 * a + 2.0 * sigma) / rad, 2));
       for (const Vec3& o : dirs)
-        if ((o - d).squaredNorm() < 9.0 / (m * m)) return true;
+        if ((o - d).squaredNorm() < r2) return true;
       return false;
     };
     std::vector<Vec3> removed = modelled, holes = modelled;  // removed cells; one per deficit found
     // Holes are modelled only away from the neck zones: the lens of two overlapping spheres, counted
     // twice by the sum of their balls, and the rim of a neck read as deficits too, which a box does
-    // not model.
+    // not model; for the same reason a deficit outlier beside a neck zone is removed but not counted
+    // as a hole found (on the R 8 lattice at blur 1.5 such cells took the place of a second hole,
+    // which then biased the centre by 0.1 voxel).
     std::vector<Vec3> neck_dirs;
-    for (int c = 0; c < cells && prior_holes; ++c)
+    for (int c = 0; c < cells; ++c)
       if (at_neck[c]) neck_dirs.push_back(CubeCellCentre(c, m));
     if (prior_holes) {
       // Holes to model: the deficit outliers, most negative first, each the seed of a hole unless
@@ -677,39 +674,57 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
     }
     for (int c : use) {
       if (!outlier[c]) continue;
-      if (z[c] < 0.0 && !beside(holes, centre_dir[c])) holes.push_back(centre_dir[c]);
+      if (z[c] < 0.0 && !beside(holes, centre_dir[c]) && !beside(neck_dirs, centre_dir[c])) holes.push_back(centre_dir[c]);
       removed.push_back(centre_dir[c]);
     }
-    for (int h = static_cast<int>(holes.size()); h < expected_holes; ++h) {
-      int best = -1;
-      for (int c : use)
-        if (!outlier[c] && z[c] <= -kHoleZ * z_scale && (best < 0 || z[c] < z[best]) && !beside(removed, centre_dir[c]))
-          best = c;
-      if (best < 0) break;
-      removed.push_back(centre_dir[best]);
-      if (prior_holes && !beside(neck_dirs, centre_dir[best])) {
-        prior_holes->push_back(centre_dir[best]);
-      } else {  // removed (beside a neck zone a box is not the model: masked as without model_markers)
-        outlier[best] = 1;
-        ++num_out;
+    {
+      std::vector<HoleSearchVoxel> sv;
+      sv.reserve(n);
+      for (std::size_t i = 0; i < n; ++i)
+        if (!drop[i])
+          sv.push_back({static_cast<float>(vox[i].dx - p(0)), static_cast<float>(vox[i].dy - p(1)),
+                        static_cast<float>(vox[i].dz - p(2)), res[i]});
+      const std::vector<HoleCandidate> found =
+          SearchHoles(sv, rad, sigma, s0, expected_holes + static_cast<int>(removed.size()) + 4);
+      for (const HoleCandidate& hc : found) {
+        if (hc.z > -kHoleZ) break;
+        if (beside(removed, hc.dir, hc.a)) {
+          // Part of a deficit removed already. Masking, where it lies outside the removed cell (an
+          // outlier cell's cut is centred on the cell, and two holes a few voxels apart read as one
+          // cell), its footprint is removed as well.
+          double nearest2 = 4.0;
+          for (const Vec3& o : removed) nearest2 = std::min(nearest2, (o - hc.dir).squaredNorm());
+          if (!prior_holes && nearest2 > 2.0 / (m * m))
+            cuts.push_back({hc.dir, (std::sqrt(2.0) * hc.a + 2.0 * sigma + 0.5) / rad});
+          continue;
+        }
+        const bool expected = static_cast<int>(holes.size()) < expected_holes;
+        if (!expected && hc.z > -kStrongZ) continue;
+        holes.push_back(hc.dir);
+        removed.push_back(hc.dir);
+        if (expected && prior_holes && !beside(neck_dirs, hc.dir)) {
+          prior_holes->push_back(hc.dir);
+        } else {  // removed (beside a neck zone a box is not the model: masked as without model_markers)
+          cuts.push_back({hc.dir, (std::sqrt(2.0) * hc.a + 2.0 * sigma + 0.5) / rad});
+        }
       }
     }
   }
-  if (num_out > 0 && 10 * num_out <= static_cast<int>(use.size())) {
-    std::vector<Vec3> out_dir;
-    for (int c : use)
-      if (outlier[c]) out_dir.push_back(centre_dir[c]);
-    const double reach = (std::sqrt(2.0) / m * rad + 2.0 * sigma + 0.5) / rad;  // chord on the unit sphere
-    const double reach2 = reach * reach;
-    // Cells that hold no direction within reach of an outlier are skipped: a direction in cell c lies
+  const bool cut_cells = num_out > 0 && 10 * num_out <= static_cast<int>(use.size());
+  if (cut_cells || (!cuts.empty() && 10 * num_out <= static_cast<int>(use.size()))) {
+    if (cut_cells) {
+      const double reach = (std::sqrt(2.0) / m * rad + 2.0 * sigma + 0.5) / rad;  // chord on the unit sphere
+      for (int c : use)
+        if (outlier[c]) cuts.push_back({centre_dir[c], reach});
+    }
+    // Cells that hold no direction within reach of a cut are skipped: a direction in cell c lies
     // within sqrt(2) / m of the cell's centre direction (the radial projection onto the sphere does
     // not lengthen the cube face's coordinates, and a cell's half-diagonal there is sqrt(2) / m).
     std::vector<char> near(cells, 0);
-    const double cell_reach = reach + 1.5 / m;
     for (int c = 0; c < cells; ++c) {
       const Vec3 cd = CubeCellCentre(c, m);
-      for (const Vec3& o : out_dir)
-        if ((cd - o).squaredNorm() < cell_reach * cell_reach) {
+      for (const Cut& k : cuts)
+        if ((cd - k.dir).norm() < k.reach + 1.5 / m) {
           near[c] = 1;
           break;
         }
@@ -718,8 +733,8 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
       if (drop[i] || !near[cell_of[i]]) continue;
       const ShellVoxel& q = vox[i];
       const Vec3 d = Vec3(q.dx - p(0), q.dy - p(1), q.dz - p(2)).normalized();
-      for (const Vec3& o : out_dir)
-        if ((d - o).squaredNorm() < reach2) {
+      for (const Cut& k : cuts)
+        if ((d - k.dir).squaredNorm() < k.reach * k.reach) {
           drop[i] = 1;
           break;
         }

@@ -3,9 +3,12 @@
 // Usage: segmentation_bench [edge_voxels=256] [threads=2] [radius_vox=10] [speed_only=0] [slab_budget_mib=0]
 //        [model_neighbours=1] (sets segmentation.refine.model_neighbours for the speed run; the
 //        default is the library's)
-//        segmentation_bench cases [threads=2] [model_neighbours=1] [ONLY]   (the independent-cases table
-//        only; ONLY keeps the cases whose label, e.g. "packing R 10 blur 1.5 snr 10", contains it)
+//        segmentation_bench cases [threads=2] [model_neighbours=1] [ONLY] [model_markers=0]   (the
+//        independent-cases table only; ONLY keeps the cases whose label, e.g. "packing R 10 blur 1.5
+//        snr 10", contains it, "" all; model_markers sets segmentation.refine.model_markers)
 // (slab_budget_mib > 0 sets segmentation.slabs.memory_budget_bytes, to show slab-bounded memory).
+// With TOMOSINTER_BENCH_WORST=N, `cases` also lists each case's N worst centres with their error
+// vector's angle to the sphere's marker holes and the holes' angles to its nearest contact.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -200,15 +203,67 @@ bool ReadCachedScan(const std::string& path, AnyVolume* scan) {
 
 }  // namespace
 
+// TOMOSINTER_BENCH_WORST=N (debugging): the N spheres with the largest centre errors, each with its
+// error vector's angle to its marker holes and the holes' angles to its nearest contact.
+void PrintWorst(const testing::LatticeScene& scene, const Scan& scan, int n) {
+  const double vs = 1e-6;
+  struct Row {
+    double err;
+    std::int64_t t, k;
+  };
+  std::vector<Row> rows;
+  for (std::int64_t k = 0; k < scan.particles.size(); ++k) {
+    if (scan.particles.flags[k] & kParticleTouchesBorder) continue;
+    std::int64_t best = -1;
+    double bd = 1e30;
+    for (std::int64_t t = 0; t < scene.particles.size(); ++t) {
+      const double d = (scan.particles.position_m[k] - scene.particles.position_m[t]).norm();
+      if (d < bd) bd = d, best = t;
+    }
+    if (best >= 0) rows.push_back({bd / vs, best, k});
+  }
+  std::sort(rows.begin(), rows.end(), [](const Row& a, const Row& b) { return a.err > b.err; });
+  for (int i = 0; i < std::min<int>(n, static_cast<int>(rows.size())); ++i) {
+    const Row& r = rows[i];
+    const Vec3 e = (scan.particles.position_m[r.k] - scene.particles.position_m[r.t]) / vs;
+    const ParticleId pid = scene.particles.id[r.t];
+    std::printf("    worst %d: err %.3f (%.3f %.3f %.3f) r_err %.3f", i, r.err, e.x(), e.y(), e.z(),
+                (scan.particles.radius_m[r.k] - scene.particles.radius_m[r.t]) / vs);
+    int contacts = 0;
+    for (std::int64_t c = 0; c < scene.contacts.size(); ++c) contacts += scene.contacts.i[c] == pid || scene.contacts.j[c] == pid;
+    std::printf(" contacts %d", contacts);
+    for (std::int64_t m = 0; m < scene.markers.size(); ++m) {
+      if (scene.markers.particle[m] != pid) continue;
+      const Vec3 d = (scene.particles.world_from_particle[r.t] * scene.markers.direction_body[m]).normalized();
+      double near = 180.0;
+      for (std::int64_t c = 0; c < scene.contacts.size(); ++c) {
+        ParticleId other = -1;
+        if (scene.contacts.i[c] == pid) other = scene.contacts.j[c];
+        if (scene.contacts.j[c] == pid) other = scene.contacts.i[c];
+        if (other < 0) continue;
+        for (std::int64_t t2 = 0; t2 < scene.particles.size(); ++t2)
+          if (scene.particles.id[t2] == other) {
+            const Vec3 cd = (scene.particles.position_m[t2] - scene.particles.position_m[r.t]).normalized();
+            near = std::min(near, std::acos(std::clamp(cd.dot(d), -1.0, 1.0)) * 180.0 / M_PI);
+          }
+      }
+      std::printf(" | hole (%.2f %.2f %.2f): err.dir %.2f, nearest contact %.0f deg", d.x(), d.y(), d.z(), e.normalized().dot(d), near);
+    }
+    std::printf("\n");
+  }
+}
+
 // Independent cases: lattices of R = 8, 15, 30 and random (force-biased) sintered packings of
 // R = 10 and 15 (packing_scene.h: random neighbour directions, 6-10 contacts, Coble necks
 // a/R 0.2-0.5), and isolated spheres of R = 8 and 12 (a loose powder: no necks), two marker holes per
 // sphere, at every blur and SNR of the issue's range.
-void IndependentCases(bool model_neighbours, const std::string& only) {
+void IndependentCases(bool model_neighbours, const std::string& only, bool model_markers) {
   std::printf("independent cases (two markers per sphere, refine.model_neighbours = %d): case blur snr -> found/truth, extra, centre rms, radius rms (vox; spheres not cut by the faces), refine CPU s\n",
               model_neighbours ? 1 : 0);
   SegmentationOptions o;
   o.refine.model_neighbours = model_neighbours;
+  o.refine.model_markers = model_markers;
+  if (model_markers) std::printf("  refine.model_markers = true\n");
   struct Case {
     const char* name;
     bool packing;
@@ -257,6 +312,7 @@ void IndependentCases(bool model_neighbours, const std::string& only) {
                     c.name, blur, snr, e.found, e.truth, e.extra, e.centre_rms, e.centre_p50, e.centre_max, e.radius_rms,
                     res.summary.cpu_s.at("refine"), ns.found, ns.truth, ns.missed_border, ns.missed_ambiguous, ns.missed_bridges,
                     ns.missed_ev_2_6, ns.missed_ev_0_2, ns.missed_ev_neg, ns.false_necks, ns.confirmed, ns.max_ev_no_neck);
+        if (const char* w = std::getenv("TOMOSINTER_BENCH_WORST")) PrintWorst(scene, res.scan, std::atoi(w));
         std::fflush(stdout);
       }
 }
@@ -264,7 +320,8 @@ void IndependentCases(bool model_neighbours, const std::string& only) {
 int main(int argc, char** argv) {
   if (argc > 1 && std::string(argv[1]) == "cases") {
     omp_set_num_threads(argc > 2 ? std::atoi(argv[2]) : 2);
-    IndependentCases(argc > 3 ? std::atoi(argv[3]) != 0 : RefineOptions{}.model_neighbours, argc > 4 ? argv[4] : "");
+    IndependentCases(argc > 3 ? std::atoi(argv[3]) != 0 : RefineOptions{}.model_neighbours, argc > 4 ? argv[4] : "",
+                     argc > 5 ? std::atoi(argv[5]) != 0 : RefineOptions{}.model_markers);
     return 0;
   }
   const std::int64_t edge = argc > 1 ? std::atoll(argv[1]) : 256;
