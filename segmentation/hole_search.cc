@@ -48,7 +48,7 @@ double MedianOf(std::vector<double> v) {
 }  // namespace
 
 std::vector<HoleCandidate> SearchHoles(const std::vector<HoleSearchVoxel>& vox, double radius, double sigma,
-                                       double noise, int max_count) {
+                                       double noise, int max_count, double stop_z) {
   std::vector<HoleCandidate> out;
   if (max_count <= 0 || vox.empty() || !(radius > 1.0) || !(sigma > 0.0) || !(noise > 0.0))
     return out;
@@ -199,7 +199,7 @@ std::vector<HoleCandidate> SearchHoles(const std::vector<HoleSearchVoxel>& vox, 
       }
       if (apart) c_best = c;
     }
-    if (c_best < 0) break;
+    if (c_best < 0 || score[c_best] > stop_z * scale) break;
     const int tb = best_t[c_best];
     out.push_back({dir[c_best], score[c_best], templates[tb].a, templates[tb].depth});
     const double alpha = amplitude[c_best];

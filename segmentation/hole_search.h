@@ -43,11 +43,12 @@ struct HoleCandidate {
 
 // Holes found by greedy matching pursuit on the matched-filter score, most negative first (at most
 // max_count): each the score's minimum after the templates of the stronger ones were subtracted,
-// at least a + a' from each of them, sought where a cell's own score is below -1.5. Radius R and sigma in voxels, noise s (the
+// at least a + a' from each of them, sought where a cell's own score is below -1.5; the search
+// stops at the first score above stop_z (robust sigmas; 0: every negative one). Radius R and sigma in voxels, noise s (the
 // residuals' robust scale, in their units). The scores are divided by the robust scale of the
 // cells' own scores (floored at 1), which absorbs noise correlated between voxels. Returns nothing
 // for fewer than 16 usable cells.
 std::vector<HoleCandidate> SearchHoles(const std::vector<HoleSearchVoxel>& vox, double radius, double sigma,
-                                       double noise, int max_count);
+                                       double noise, int max_count, double stop_z = 0.0);
 
 }  // namespace tomosinter::refine_detail

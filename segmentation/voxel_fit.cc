@@ -685,7 +685,7 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
           sv.push_back({static_cast<float>(vox[i].dx - p(0)), static_cast<float>(vox[i].dy - p(1)),
                         static_cast<float>(vox[i].dz - p(2)), res[i]});
       const std::vector<HoleCandidate> found =
-          SearchHoles(sv, rad, sigma, s0, expected_holes + static_cast<int>(removed.size()) + 4);
+          SearchHoles(sv, rad, sigma, s0, expected_holes + static_cast<int>(removed.size()) + 4, -kHoleZ);
       for (const HoleCandidate& hc : found) {
         if (hc.z > -kHoleZ) break;
         if (beside(removed, hc.dir, hc.a)) {
