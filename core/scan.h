@@ -28,7 +28,7 @@ struct Scan {
   ScanInfo info;
   ParticleSet particles;
   ContactSet contacts;
-  MarkerSet markers;  // marker holes (truth for phantoms; detected markers from tracking)
+  MarkerSet markers;  // marker holes (truth for phantoms; found by segmentation in measured scans)
   // Per-scan measurements (NaN = not measured).
   double density_voxels = std::numeric_limits<double>::quiet_NaN();    // grey-level unmixing
   double density_particles = std::numeric_limits<double>::quiet_NaN(); // from the sphere set

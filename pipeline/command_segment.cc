@@ -83,6 +83,7 @@ void AddSegmentCommand(CLI::App& app, const GlobalFlags& flags, Action* action) 
           const std::string d = *csv_dir + "/" + ScanDir(k);
           WriteFileAtomic(d + "/particles.csv", ParticlesCsv(sc.particles, vox, sc.info.origin_m));
           WriteFileAtomic(d + "/contacts.csv", ContactsCsv(sc.contacts));
+          WriteFileAtomic(d + "/markers.csv", MarkersCsv(sc.markers));
           WriteFileAtomic(d + "/summary.txt", s.summary.BriefReport());
         }
         if (!flags.quiet) {

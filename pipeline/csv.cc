@@ -206,6 +206,17 @@ std::string ContactsCsv(const ContactSet& c) {
   return os.str();
 }
 
+std::string MarkersCsv(const MarkerSet& m) {
+  std::ostringstream os;
+  os << "particle,dx,dy,dz,width,depth,shape\n";
+  for (std::int64_t k = 0; k < m.size(); ++k) {
+    const Vec3& d = m.direction_body[k];
+    os << m.particle[k] << ',' << Fmt(d.x()) << ',' << Fmt(d.y()) << ',' << Fmt(d.z()) << ',' << Fmt(m.width_m[k])
+       << ',' << Fmt(m.depth_m[k]) << ',' << static_cast<int>(m.shape[k]) << '\n';
+  }
+  return os.str();
+}
+
 std::string CurveCsv(const Curve& c) {
   std::ostringstream os;
   os << "time,value" << (c.sigma.empty() ? "" : ",sigma") << '\n';

@@ -9,6 +9,7 @@
 #include "core/contacts.h"
 #include "core/curve.h"
 #include "core/heating.h"
+#include "core/markers.h"
 #include "core/particles.h"
 
 namespace tomosinter::pipeline {
@@ -46,6 +47,9 @@ std::string FormatNumber(double v);
 // core/volume.h), which is where a slice viewer shows the sphere, and the radius in voxels.
 std::string ParticlesCsv(const ParticleSet& p, double voxel_size_m = 0.0, const Vec3& origin_m = Vec3::Zero());
 std::string ContactsCsv(const ContactSet& c);
+// `particle,dx,dy,dz,width,depth,shape`: one row per marker hole, direction in the particle's body
+// frame (for a segmented scan its world frame), width and depth in metres, shape 0 box, 1 cylinder.
+std::string MarkersCsv(const MarkerSet& m);
 std::string CurveCsv(const Curve& c);
 
 }  // namespace tomosinter::pipeline

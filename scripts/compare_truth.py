@@ -17,6 +17,11 @@ Coordination: Z / Z_truth are the files' all-particle figures (the truth counts 
 every particle, also those outside the volume, which a scan cannot see); Z_in / Z_in_truth count,
 for the truth spheres fully inside the volume and matched, the segmented non-ambiguous contacts and
 the truth contacts of the same spheres (the same particles on both sides).
+Marker holes (when the segmentation reports them, refine.markers_per_particle > 0): over the matched
+truth spheres fully inside, a truth hole (body direction turned by the truth orientation) is found
+when a reported hole of its sphere lies within 10 degrees; `markers` found/truth, `marker_deg` the
+angle RMS of those, `marker_extra` reported holes of those spheres farther than 10 degrees from
+every truth hole.
 """
 import sys
 
@@ -28,6 +33,46 @@ def table(group):
     return {c: group[c][:] for c in group.attrs["columns"]}
 
 
+def rotate(q, v):
+    """Rotates the vectors v (n x 3) by the unit quaternions q (n x 4, w first)."""
+    w, u = q[:, :1], q[:, 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def marker_scores(tg, sg, tp, inside, truth_to_seg):
+    """(found, truth, angle RMS in degrees, extra) of the reported marker holes, or None."""
+    if "markers" not in sg or "markers" not in tg:
+        return None
+    tm, sm = table(tg["markers"]), table(sg["markers"])
+    row_of = {int(i): k for k, i in enumerate(tp["id"])}
+    q = np.stack([tp["qw"], tp["qx"], tp["qy"], tp["qz"]], axis=1)
+    truth_dirs = {}
+    for pid, dx, dy, dz in zip(tm["particle"], tm["dx"], tm["dy"], tm["dz"]):
+        r = row_of[int(pid)]
+        d = rotate(q[r:r + 1], np.array([[dx, dy, dz]]))[0]
+        truth_dirs.setdefault(int(pid), []).append(d / np.linalg.norm(d))
+    seen_dirs = {}
+    for pid, dx, dy, dz in zip(sm["particle"], sm["dx"], sm["dy"], sm["dz"]):
+        seen_dirs.setdefault(int(pid), []).append(np.array([dx, dy, dz]))
+    found, total, extra, err2 = 0, 0, 0, []
+    angle = lambda a, b: float(np.degrees(np.arccos(np.clip(np.dot(a, b), -1.0, 1.0))))
+    for i in np.nonzero(inside)[0]:
+        t = int(tp["id"][i])
+        if t not in truth_to_seg:
+            continue
+        seen = seen_dirs.get(truth_to_seg[t], [])
+        for d in truth_dirs.get(t, []):
+            total += 1
+            best = min((angle(d, e) for e in seen), default=180.0)
+            if best < 10.0:
+                found += 1
+                err2.append(best * best)
+        for e in seen:
+            extra += min((angle(d, e) for d in truth_dirs.get(t, [])), default=180.0) >= 10.0
+    return found, total, (float(np.sqrt(np.mean(err2))) if err2 else float("nan")), extra
+
+
 def main(series_path, experiment_path):
     with h5py.File(series_path, "r") as truth_file, h5py.File(experiment_path, "r") as exp:
         truth_scans = sorted(truth_file["truth/scans"].keys())
@@ -36,7 +81,8 @@ def main(series_path, experiment_path):
             sys.exit(f"compare_truth: {len(truth_scans)} truth scans but {len(scans)} segmented scans")
         print(f"{'scan':>5} {'found':>7} {'false':>6} {'centre_rms_vox':>15} {'radius_rms_vox':>15} "
               f"{'density':>8} {'truth':>7} {'Z':>6} {'Z_truth':>7} {'necks':>6} {'recall':>7} "
-              f"{'precision':>9} {'neck_rms_vox':>12} {'ambiguous':>9} {'Z_in':>6} {'Z_in_truth':>10}")
+              f"{'precision':>9} {'neck_rms_vox':>12} {'ambiguous':>9} {'Z_in':>6} {'Z_in_truth':>10} "
+              f"{'markers':>9} {'marker_deg':>10} {'marker_extra':>12}")
         for k, (ts, ss) in enumerate(zip(truth_scans, scans)):
             tg, sg = truth_file["truth/scans"][ts], exp["scans"][ss]
             vox = float(sg.attrs["voxel_size_m"])
@@ -113,11 +159,13 @@ def main(series_path, experiment_path):
             n_truth = len(tp["id"])
             z_truth = 2.0 * sum(1 for a in tc["neck_radius"] if a > 0) / n_truth if n_truth else float("nan")
             rms = lambda e: float(np.sqrt(np.mean(np.square(e)))) if e else float("nan")
+            ms = marker_scores(tg, sg, tp, inside, truth_to_seg)
             n_inside = int(inside.sum())
             print(f"{k:>5} {found:>3}/{n_inside:<3} {false:>6} {rms(centre_err):>15.4f} {rms(radius_err):>15.4f} "
                   f"{sg.attrs['density_voxels']:>8.4f} {tg.attrs['density_voxels']:>7.4f} "
                   f"{sg.attrs['coordination_all']:>6.2f} {z_truth:>7.2f} {truth_necks:>6} {recall:>7.3f} "
-                  f"{precision:>9.3f} {rms(neck_err):>12.3f} {ambiguous:>9} {z_in:>6.2f} {z_in_truth:>10.2f}")
+                  f"{precision:>9.3f} {rms(neck_err):>12.3f} {ambiguous:>9} {z_in:>6.2f} {z_in_truth:>10.2f} "
+                  + (f"{ms[0]:>5}/{ms[1]:<3} {ms[2]:>10.1f} {ms[3]:>12}" if ms else f"{'-':>9} {'-':>10} {'-':>12}"))
 
 
 if __name__ == "__main__":

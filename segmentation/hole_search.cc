@@ -201,7 +201,14 @@ std::vector<HoleCandidate> SearchHoles(const std::vector<HoleSearchVoxel>& vox, 
     }
     if (c_best < 0 || score[c_best] > stop_z * scale) break;
     const int tb = best_t[c_best];
-    out.push_back({dir[c_best], score[c_best], templates[tb].a, templates[tb].depth});
+    // The hole's direction: the centroid of the score's peak (the cells within a + sigma of the best
+    // whose score is below half of it, weighed by how far), finer than the cells' spacing.
+    Vec3 peak = Vec3::Zero();
+    const double half = 0.5 * score[c_best], near2 = std::pow((templates[tb].a + sigma) / radius, 2);
+    for (int c : eval)
+      if (score[c] < half && (dir[c] - dir[c_best]).squaredNorm() < near2) peak += (half - score[c]) * dir[c];
+    const Vec3 hole_dir = peak.squaredNorm() > 0.0 ? peak.normalized() : dir[c_best];
+    out.push_back({hole_dir, score[c_best], templates[tb].a, templates[tb].depth});
     const double alpha = amplitude[c_best];
     for_neighbours(dir[c_best], [&](int c2, const std::array<double, 2>& w) {
       for (std::size_t t = 0; t < nt; ++t)

@@ -35,7 +35,7 @@ struct HoleSearchVoxel {
 };
 
 struct HoleCandidate {
-  Vec3 dir;           // unit direction from the centre
+  Vec3 dir;           // unit direction from the centre (the centroid of the score's peak)
   double z = 0.0;     // matched-filter score in robust sigmas of the scores (negative: missing solid)
   double a = 0.0;     // half-width of the template that scored best (voxels)
   double depth = 0.0;  // its depth L (voxels)

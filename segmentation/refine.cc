@@ -168,6 +168,7 @@ int AutoDirections(const RefineOptions& o, double radius) {
 
 using refine_detail::Neighbour;
 using refine_detail::NeighbourBall;
+using refine_detail::FoundHole;
 using refine_detail::VoxelFit;
 
 // Binned aligned edge samples (u = distance from the fitted surface), for the blur estimate.
@@ -527,19 +528,23 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
         RefinedSphere& r = out[i];
         Vec3 c = r.centre_vox;
         double rad = r.radius_vox, cs = 0.0, rsg = 0.0;
-        bool fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg);
+        std::vector<FoundHole> found;
+        bool fitted =
+            VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg, &found);
         if (!fitted && model && round == 0) {
           // The profile fit, from few or one-sided profiles, can be further off than the voxel fit
           // follows (SNR 5, 6-10 necks): a second start from the distance maximum.
           c = candidates[i].centre_vox;
           rad = candidates[i].radius_vox;
-          fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg);
+          fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg, &found);
         }
         if (fitted) {
           r.centre_vox = c;
           r.radius_vox = rad;
           r.centre_sigma_vox = cs;
           r.radius_sigma_vox = rsg;
+          r.holes.clear();
+          for (const FoundHole& h : found) r.holes.push_back({h.dir, h.a, h.depth, h.z});
           ok[i] = 1;
         }
       }

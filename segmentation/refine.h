@@ -43,6 +43,14 @@ SphereFit FitSphere(const std::vector<Vec3>& points, const std::string& loss, do
 // `fallback` when there are fewer than 20 samples or the fit fails.
 double FitErfWidth(const std::vector<double>& u, const std::vector<double>& f, double fallback);
 
+// A marker hole found by the voxel fit (refine.markers_per_particle > 0 with the modelled fit):
+// unit direction from the centre in the volume's axes, the box's half-width and depth (voxels) and
+// the matched-filter score (robust sigmas, negative; NaN for a modelled box).
+struct DetectedHole {
+  Vec3 direction = Vec3::UnitX();
+  double half_width_vox = 0.0, depth_vox = 0.0, score = 0.0;
+};
+
 struct RefinedSphere {
   bool valid = false;            // false: rejected (no sphere found at this candidate)
   Vec3 centre_vox = Vec3::Zero();
@@ -53,6 +61,7 @@ struct RefinedSphere {
   int num_profiles = 0;          // inlier profiles of the final fit
   int num_directions = 0;        // profiles cast
   std::uint32_t flags = 0;       // ParticleFlag bits (border, poor fit)
+  std::vector<DetectedHole> holes;  // its marker holes, strongest first (empty: none sought or found)
 };
 
 struct RefineStats {

@@ -25,7 +25,7 @@ std::string SegmentationSummary::BriefReport() const {
   os << "segmentation: " << termination << ", " << num_voxels << " voxels, " << num_particles << " particles ("
      << num_candidates << " candidates, " << num_rejected << " rejected, " << num_poor_fit << " poor fit, "
      << num_touching_border << " at the border), " << num_contacts << " necks, " << num_ambiguous
-     << " ambiguous pairs\n";
+     << " ambiguous pairs, " << num_markers << " marker holes\n";
   os << "grey levels: pore " << grey.pore << ", solid " << grey.solid << " (histogram " << grey_histogram.method
      << ": " << grey_histogram.pore << ", " << grey_histogram.solid << "); edge sigma " << edge_sigma_vox
      << " vox" << (edge_sigma_estimated ? " (estimated)" : " (given)") << "\n";
@@ -354,7 +354,13 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
     ps.quality.push_back({r.residual_vox * vs, r.centre_sigma_vox * vs, r.radius_sigma_vox * vs, r.num_profiles});
     sum.num_poor_fit += (r.flags & kParticlePoorFit) ? 1 : 0;
     sum.num_touching_border += (r.flags & kParticleTouchesBorder) ? 1 : 0;
+    // Marker holes found by the fit: the particles of a scan have the identity orientation, so the
+    // body frame is the world frame of this scan (tracking relates the scans' frames).
+    for (const DetectedHole& h : r.holes)
+      scan.markers.Add(static_cast<ParticleId>(k), h.direction, 2.0 * h.half_width_vox * vs, h.depth_vox * vs,
+                       MarkerShape::kBox);
   }
+  sum.num_markers = scan.markers.size();
   std::vector<double> evidence(static_cast<std::size_t>(scan.contacts.size()), std::numeric_limits<double>::quiet_NaN());
   for (const auto& c : contacts) {
     scan.contacts.Add(static_cast<ParticleId>(c.i), static_cast<ParticleId>(c.j), c.overlap_vox * vs,

@@ -516,7 +516,7 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
                                 const std::vector<float>& zone_s, int num_nb, const Vec7& p, const BallTable& table,
                                 double sigma, double s_lo, double s_max, int expected_holes, std::vector<double>& buf,
                                 const std::vector<float>* deficit, const std::vector<Vec3>& modelled,
-                                std::vector<Vec3>* prior_holes) {
+                                std::vector<Vec3>* prior_holes, std::vector<FoundHole>* report) {
   const std::size_t n = vox.size();
   std::vector<float> res(n);
   for (std::size_t i = 0; i < n; ++i) {
@@ -686,6 +686,13 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
                         static_cast<float>(vox[i].dz - p(2)), res[i]});
       const std::vector<HoleCandidate> found =
           SearchHoles(sv, rad, sigma, s0, expected_holes + static_cast<int>(removed.size()) + 4, -kHoleZ);
+      if (report) {  // the sphere's holes: the strongest up to the expected count
+        report->clear();
+        for (const HoleCandidate& hc : found) {
+          if (hc.z > -kHoleZ || static_cast<int>(report->size()) >= expected_holes) break;
+          report->push_back({hc.dir, hc.a, hc.depth, hc.z});
+        }
+      }
       for (const HoleCandidate& hc : found) {
         if (hc.z > -kHoleZ) break;
         if (beside(removed, hc.dir, hc.a)) {
@@ -773,7 +780,8 @@ NeighbourBall::NeighbourBall(double r, double s) : reach_(4.0 * s + 0.5), t0_(-r
 template <typename T>
 bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
-              double* radius, double* centre_sigma, double* radius_sigma) {
+              double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out) {
+  if (holes_out) holes_out->clear();
   constexpr std::size_t kSubset = 2500;
   constexpr int kSubsetIterations = 12, kFullIterations = 4, kMaskedIterations = 3;
   Vec7 p;
@@ -887,6 +895,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
     }
     return moved;
   };
+  std::vector<FoundHole> reported;  // the last anomaly search's holes (masking)
   for (int round = 0; round < (model ? 2 : 0); ++round) {
     table.Build(p(3), p(6), t_lo, t_hi);
     std::vector<float> deficit;
@@ -901,7 +910,8 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
     }
     const std::vector<char> drop =
         MaskAnomalies(all, zone_of, zone_s, static_cast<int>(nb.size()), p, table, p(6), s_lo, s_max, expected_holes,
-                      buf, holes.empty() ? nullptr : &deficit, modelled, model_holes ? &found : nullptr);
+                      buf, holes.empty() ? nullptr : &deficit, modelled, model_holes ? &found : nullptr,
+                      model_holes || !holes_out ? nullptr : &reported);
     for (const Vec3& d : found) holes.push_back(HoleAlong(d, kHoleStartHalfWidth, kHoleStartDepth));
     vox.clear();
     for (std::size_t i = 0; i < all.size(); ++i)
@@ -958,7 +968,8 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   }
   for (const MarkerHole& h : holes)
     if (h.a >= MaxHoleHalfWidth(p(3)) || h.depth >= MaxHoleDepth(p(3)))
-      return VoxelFit(v, smp, nb, balls, sigma, model, expected_holes, false, centre, radius, centre_sigma, radius_sigma);
+      return VoxelFit(v, smp, nb, balls, sigma, model, expected_holes, false, centre, radius, centre_sigma, radius_sigma,
+                      holes_out);
   const double n_in = holes.empty() ? ne.n : je.n;
   const int k_all = 7 + 4 * static_cast<int>(holes.size());
   // Accepted moves: 1 voxel from a profile fit, 2 with modelled neighbours (starts from too few profiles).
@@ -986,17 +997,26 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   *radius = p(3);
   *centre_sigma = std::sqrt(std::max(0.0, (cov(0, 0) + cov(1, 1) + cov(2, 2)) / 3.0));
   *radius_sigma = std::sqrt(std::max(0.0, cov(3, 3)));
+  if (holes_out) {
+    if (holes.empty()) {
+      *holes_out = std::move(reported);
+    } else {
+      for (const MarkerHole& h : holes)
+        if (static_cast<int>(holes_out->size()) < expected_holes)
+          holes_out->push_back({h.d, h.a, h.depth, std::numeric_limits<double>::quiet_NaN()});
+    }
+  }
   return true;
 }
 
 template bool VoxelFit(const Volume<std::uint8_t>& v, const Sampler<std::uint8_t>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
-              double* radius, double* centre_sigma, double* radius_sigma);
+              double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out);
 template bool VoxelFit(const Volume<std::uint16_t>& v, const Sampler<std::uint16_t>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
-              double* radius, double* centre_sigma, double* radius_sigma);
+              double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out);
 template bool VoxelFit(const Volume<float>& v, const Sampler<float>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
-              double* radius, double* centre_sigma, double* radius_sigma);
+              double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out);
 
 }  // namespace tomosinter::refine_detail

@@ -69,10 +69,21 @@ class NeighbourBall {
 // Returns whether the vectorised kernel is available on this CPU. Not for use while fits run.
 bool UseVectorKernel(bool enable);
 
+// A marker hole the fit found (masked or modelled): unit direction from the centre (the volume's
+// axes), half-width a and depth L of its box (voxels; the best template's with masking, the fitted
+// box's with model_holes) and its matched-filter score (robust sigmas, negative; NaN when modelled).
+struct FoundHole {
+  Vec3 dir = Vec3::UnitX();
+  double a = 0.0, depth = 0.0, z = 0.0;
+};
+
+// holes_out (may be null): the sphere's holes, up to expected_holes, strongest first: with masking
+// the matched-filter holes of the last anomaly search below -3.5 (hole_search.h; beside a neck zone
+// too: reported, though a box is not modelled there), with model_holes the fitted boxes.
 template <typename T>
 bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes,
-              Vec3* centre,
-              double* radius, double* centre_sigma, double* radius_sigma);
+              Vec3* centre, double* radius, double* centre_sigma, double* radius_sigma,
+              std::vector<FoundHole>* holes_out = nullptr);
 
 }  // namespace tomosinter::refine_detail

@@ -7,7 +7,8 @@
 //        independent-cases table only; ONLY keeps the cases whose label, e.g. "packing R 10 blur 1.5
 //        snr 10", contains it, "" all; model_markers sets segmentation.refine.model_markers)
 // (slab_budget_mib > 0 sets segmentation.slabs.memory_budget_bytes, to show slab-bounded memory).
-// With TOMOSINTER_BENCH_WORST=N, `cases` also lists each case's N worst centres with their error
+// With TOMOSINTER_BENCH_MISSED=1, `cases` lists every missed neck (truth and detected overlap, neck
+// radius, evidence). With TOMOSINTER_BENCH_WORST=N, `cases` also lists each case's N worst centres with their error
 // vector's angle to the sphere's marker holes and the holes' angles to its nearest contact.
 #include <algorithm>
 #include <chrono>
@@ -103,6 +104,7 @@ NeckScore ScoreNecks(const ParticleSet& truth, const ContactSet& truth_contacts,
   for (const auto& [k, a] : neck_of) s.truth += a >= 1.5;
   std::map<std::int64_t, std::uint32_t> flags_of;  // truth pair -> detected contact's flags
   std::map<std::int64_t, double> evidence_of;       // truth pair -> detected contact's evidence
+  std::map<std::int64_t, std::int64_t> contact_of;  // truth pair -> detected contact's row
   const bool has_ev = det_contacts.evidence.size() == static_cast<std::size_t>(det_contacts.size());
   for (std::int64_t c = 0; c < det_contacts.size(); ++c) {
     const std::int64_t di = det.IndexOf(det_contacts.i[c]), dj = det.IndexOf(det_contacts.j[c]);
@@ -111,6 +113,7 @@ NeckScore ScoreNecks(const ParticleSet& truth, const ContactSet& truth_contacts,
       const std::int64_t k = key(to_truth[di], to_truth[dj]);
       flags_of[k] = det_contacts.flags[c];
       evidence_of[k] = ev;
+      contact_of[k] = c;
       if (neck_of.count(k) == 0 && std::isfinite(ev)) s.max_ev_no_neck = std::max(s.max_ev_no_neck, ev);
     }
   }
@@ -126,6 +129,11 @@ NeckScore ScoreNecks(const ParticleSet& truth, const ContactSet& truth_contacts,
     else if (f != flags_of.end() && (f->second & kContactAmbiguous)) {
       ++s.missed_ambiguous, s.missed_bridges += overlap_of[k] <= 0.0;
       const double ev = evidence_of[k];
+      if (std::getenv("TOMOSINTER_BENCH_MISSED")) {
+        const std::int64_t c = contact_of[k];
+        std::printf("    missed neck: truth a %.2f overlap %.3f; detected overlap %.3f neck %.2f 2 ln B %.2f\n", a,
+                    overlap_of[k], det_contacts.overlap_m[c] / vs, det_contacts.neck_radius_m[c] / vs, ev);
+      }
       if (ev >= 2.0) ++s.missed_ev_2_6;
       else if (ev >= 0.0) ++s.missed_ev_0_2;
       else if (ev < 0.0) ++s.missed_ev_neg;
@@ -253,6 +261,55 @@ void PrintWorst(const testing::LatticeScene& scene, const Scan& scan, int n) {
   }
 }
 
+// Marker holes reported by the segmentation (scan.markers, world frame) against the truth's: a truth
+// hole is found when a reported hole of its matched particle lies within 10 degrees; the angle RMS
+// over those; a reported hole farther than 10 degrees from every truth hole of its particle is extra.
+struct MarkerScore {
+  int truth = 0, found = 0, extra = 0;
+  double angle_rms_deg = 0.0;
+};
+MarkerScore ScoreMarkers(const testing::LatticeScene& scene, const Scan& scan) {
+  MarkerScore m;
+  std::vector<std::int64_t> to_truth(scan.particles.size(), -1);
+  for (std::int64_t k = 0; k < scan.particles.size(); ++k) {
+    double bd = 1e30;
+    for (std::int64_t t = 0; t < scene.particles.size(); ++t) {
+      const double d = (scan.particles.position_m[k] - scene.particles.position_m[t]).norm();
+      if (d < bd && d < 0.5 * scene.particles.radius_m[t]) bd = d, to_truth[k] = t;
+    }
+  }
+  std::map<ParticleId, std::vector<Vec3>> truth_dirs, found_dirs;
+  for (std::int64_t k = 0; k < scene.markers.size(); ++k) {
+    const std::int64_t t = scene.particles.IndexOf(scene.markers.particle[k]);
+    truth_dirs[scene.particles.id[t]].push_back(
+        (scene.particles.world_from_particle[t] * scene.markers.direction_body[k]).normalized());
+  }
+  for (std::int64_t k = 0; k < scan.markers.size(); ++k) {
+    const std::int64_t d = scan.particles.IndexOf(scan.markers.particle[k]);
+    if (d < 0 || to_truth[d] < 0 || (scan.particles.flags[d] & kParticleTouchesBorder)) continue;
+    found_dirs[scene.particles.id[to_truth[d]]].push_back(scan.markers.direction_body[k]);
+  }
+  auto angle = [](const Vec3& a, const Vec3& b) { return std::acos(std::clamp(a.dot(b), -1.0, 1.0)) * 180.0 / M_PI; };
+  double s2 = 0.0;
+  for (std::int64_t d = 0; d < scan.particles.size(); ++d) {
+    if (to_truth[d] < 0 || (scan.particles.flags[d] & kParticleTouchesBorder)) continue;
+    const ParticleId id = scene.particles.id[to_truth[d]];
+    for (const Vec3& t : truth_dirs[id]) {
+      ++m.truth;
+      double best = 180.0;
+      for (const Vec3& f : found_dirs[id]) best = std::min(best, angle(t, f));
+      if (best < 10.0) ++m.found, s2 += best * best;
+    }
+    for (const Vec3& f : found_dirs[id]) {
+      double best = 180.0;
+      for (const Vec3& t : truth_dirs[id]) best = std::min(best, angle(t, f));
+      m.extra += best >= 10.0;
+    }
+  }
+  m.angle_rms_deg = m.found ? std::sqrt(s2 / m.found) : 0.0;
+  return m;
+}
+
 // Independent cases: lattices of R = 8, 15, 30 and random (force-biased) sintered packings of
 // R = 10 and 15 (packing_scene.h: random neighbour directions, 6-10 contacts, Coble necks
 // a/R 0.2-0.5), and isolated spheres of R = 8 and 12 (a loose powder: no necks), two marker holes per
@@ -312,6 +369,9 @@ void IndependentCases(bool model_neighbours, const std::string& only, bool model
                     c.name, blur, snr, e.found, e.truth, e.extra, e.centre_rms, e.centre_p50, e.centre_max, e.radius_rms,
                     res.summary.cpu_s.at("refine"), ns.found, ns.truth, ns.missed_border, ns.missed_ambiguous, ns.missed_bridges,
                     ns.missed_ev_2_6, ns.missed_ev_0_2, ns.missed_ev_neg, ns.false_necks, ns.confirmed, ns.max_ev_no_neck);
+        const MarkerScore ms = ScoreMarkers(scene, res.scan);
+        std::printf("    marker holes: %d/%d found within 10 deg (angle RMS %.1f deg), %d extra\n", ms.found, ms.truth,
+                    ms.angle_rms_deg, ms.extra);
         if (const char* w = std::getenv("TOMOSINTER_BENCH_WORST")) PrintWorst(scene, res.scan, std::atoi(w));
         std::fflush(stdout);
       }

@@ -31,6 +31,20 @@ class PipelineCsv : public ::testing::Test {
   fs::path dir_;
 };
 
+TEST_F(PipelineCsv, MarkersTable) {
+  MarkerSet m;
+  m.Add(4, Vec3(0.0, 0.6, 0.8), 5e-6, 8e-6);
+  m.Add(9, Vec3(1.0, 0.0, 0.0), 8e-6, 1.2e-5, MarkerShape::kCylinder);
+  const CsvTable t = ReadCsv(Write("markers.csv", MarkersCsv(m)));
+  ASSERT_EQ(t.header, (std::vector<std::string>{"particle", "dx", "dy", "dz", "width", "depth", "shape"}));
+  ASSERT_EQ(t.rows.size(), 2u);
+  EXPECT_DOUBLE_EQ(t.rows[0][0], 4.0);
+  EXPECT_DOUBLE_EQ(t.rows[0][2], 0.6);
+  EXPECT_DOUBLE_EQ(t.rows[0][5], 8e-6);
+  EXPECT_DOUBLE_EQ(t.rows[1][6], 1.0);
+  EXPECT_EQ(MarkersCsv(MarkerSet{}), "particle,dx,dy,dz,width,depth,shape\n");
+}
+
 TEST_F(PipelineCsv, ParticlesRoundTrip) {
   ParticleSet p;
   p.Add(3, Vec3(1e-4, 2e-4, 3e-4), 5e-5);

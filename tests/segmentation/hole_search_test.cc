@@ -6,7 +6,10 @@
 
 #include <gtest/gtest.h>
 
+#include "phantom/render.h"
+#include "scene.h"
 #include "segmentation/hole_model.h"
+#include "segmentation/segment.h"
 
 namespace tomosinter {
 namespace {
@@ -108,6 +111,52 @@ TEST(SegmentationHoleSearch, DegenerateInputsGiveNothing) {
   EXPECT_TRUE(SearchHoles(vox, 8.0, 1.0, 0.0, 2).empty());
   EXPECT_TRUE(SearchHoles(vox, 0.5, 1.0, 0.1, 2).empty());
   EXPECT_TRUE(SearchHoles(std::vector<HoleSearchVoxel>(vox.begin(), vox.begin() + 10), 8.0, 1.0, 0.1, 2).empty());
+}
+
+// The whole segmentation reports each sphere's holes (scan.markers, world frame): 16 isolated R 12
+// spheres with two 2.5 x 3.5 voxel holes each at blur 1, SNR 10 (measured: 31-32 of 32 within
+// 10 degrees, angle RMS 2.3-2.8 degrees, `segmentation_bench cases 2 1 "isolated R 12"`).
+TEST(SegmentationHoleSearch, SegmentedScanReportsTheMarkerHoles) {
+  testing::LatticeScene scene = testing::MakeLattice({43, 138, 138}, 1, 4, 4, 12.0, 0.1, 0.5, 6.0, 6.0, 2, 17);
+  scene.render.imaging.psf_sigma_vox = 1.0;
+  scene.render.imaging.snr = 10.0;
+  const VolumeF32 v = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, scene.render);
+  const auto res = SegmentScan(v, SegmentationOptions{});
+  const Scan& scan = res.scan;
+  ASSERT_EQ(scan.particles.size(), 16);
+  EXPECT_EQ(res.summary.num_markers, scan.markers.size());
+  int found = 0, extra = 0;
+  double sum2 = 0.0;
+  for (std::int64_t k = 0; k < scan.particles.size(); ++k) {
+    std::int64_t t = -1;
+    for (std::int64_t q = 0; q < scene.particles.size(); ++q)
+      if ((scene.particles.position_m[q] - scan.particles.position_m[k]).norm() < 3e-6) t = q;
+    ASSERT_GE(t, 0);
+    std::vector<Vec3> truth, seen;
+    for (std::int64_t m = 0; m < scene.markers.size(); ++m)
+      if (scene.markers.particle[m] == scene.particles.id[t]) truth.push_back(scene.markers.direction_body[m]);
+    for (std::int64_t m = 0; m < scan.markers.size(); ++m)
+      if (scan.markers.particle[m] == scan.particles.id[k]) {
+        seen.push_back(scan.markers.direction_body[m]);
+        EXPECT_NEAR(scan.markers.direction_body[m].norm(), 1.0, 1e-9);
+        EXPECT_GT(scan.markers.width_m[m], 1.5e-6);  // a template's side: 2.5 or 5 voxels
+        EXPECT_LT(scan.markers.width_m[m], 6e-6);
+      }
+    EXPECT_LE(seen.size(), 2u);  // no more than the markers_per_particle default
+    for (const Vec3& d : truth) {
+      double best = 180.0;
+      for (const Vec3& e : seen) best = std::min(best, AngleDeg(d, e));
+      if (best < 10.0) ++found, sum2 += best * best;
+    }
+    for (const Vec3& e : seen) {
+      double best = 180.0;
+      for (const Vec3& d : truth) best = std::min(best, AngleDeg(d, e));
+      extra += best >= 10.0;
+    }
+  }
+  EXPECT_GE(found, 30);
+  EXPECT_LE(extra, 2);
+  EXPECT_LT(std::sqrt(sum2 / std::max(1, found)), 4.0);
 }
 
 }  // namespace
