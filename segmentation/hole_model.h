@@ -14,6 +14,7 @@
 // a) smooths out; the box's roll about d is fixed by the start (t1, t2), which matters as little.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -56,6 +57,12 @@ class GaussCdfTable {
  private:
   std::vector<double> cdf_, pdf_;
 };
+
+// A hole's box (voxels): the fit's start (both are fitted) and its bounds; a marker is small beside
+// its particle (seed 003: 5-8 um wide, 8-12 um deep in spheres of ~50-100 um).
+constexpr double kHoleStartHalfWidth = 1.25, kHoleStartDepth = 3.0;
+inline double MaxHoleHalfWidth(double r) { return std::max(1.0, 0.25 * r); }
+inline double MaxHoleDepth(double r) { return std::max(1.5, 0.5 * r); }
 
 struct MarkerHole {
   Vec3 d = Vec3::UnitX(), t1 = Vec3::UnitY(), t2 = Vec3::UnitZ();  // orthonormal, d from the centre

@@ -52,13 +52,14 @@ std::vector<HoleCandidate> SearchHoles(const std::vector<HoleSearchVoxel>& vox, 
   std::vector<HoleCandidate> out;
   if (max_count <= 0 || vox.empty() || !(radius > 1.0) || !(sigma > 0.0) || !(noise > 0.0))
     return out;
-  // Templates: the hole model's start and twice it, within its bounds (voxel_fit.cc).
-  const double a_max = std::max(1.0, 0.25 * radius), l_max = std::max(1.5, 0.5 * radius);
+  // Templates: the hole model's start box and twice it, within its bounds (hole_model.h).
+  const double a_max = MaxHoleHalfWidth(radius), l_max = MaxHoleDepth(radius);
   struct Template {
     double a, depth;
   };
-  std::vector<Template> templates = {{std::min(1.25, a_max), std::min(3.0, l_max)}};
-  if (std::min(2.5, a_max) > templates[0].a + 0.25) templates.push_back({std::min(2.5, a_max), std::min(6.0, l_max)});
+  std::vector<Template> templates = {{std::min(kHoleStartHalfWidth, a_max), std::min(kHoleStartDepth, l_max)}};
+  if (std::min(2.0 * kHoleStartHalfWidth, a_max) > templates[0].a + 0.25)
+    templates.push_back({std::min(2.0 * kHoleStartHalfWidth, a_max), std::min(2.0 * kHoleStartDepth, l_max)});
 
   // Cells of ~1.5 voxels on the sphere.
   constexpr double kCell = 1.5;

@@ -385,14 +385,11 @@ NormalEq Accumulate(const std::vector<ShellVoxel>& vox, const Vec7& p, const Bal
 // fit's 7: its direction (two small rotations of its frame), half-width a and depth L, fitted
 // jointly with the sphere (a masked hole takes its cap of the shell out of the fit: on the R 8
 // lattice at blur 1.5, SNR 10, 0.042 voxel without holes, 0.073 with two masked).
-constexpr double kHoleStartHalfWidth = 1.25, kHoleStartDepth = 3.0;  // voxels; both are fitted
+// The start box (kHoleStartHalfWidth, kHoleStartDepth) and the bounds are hole_model.h's. A box
+// that ends at the upper bound models something else (a neck's rim, an artefact): the fit is then
+// redone with the deficits masked.
 constexpr double kHoleNearMargin = 1.5;  // voxels beyond a hole's reach still evaluated with it
-// Bounds of a hole's box (voxels): a marker is small beside its particle (seed 003: 5-8 um wide,
-// 8-12 um deep in spheres of ~50-100 um). A box that ends at the upper bound models something
-// else (a neck's rim, an artefact): the fit is then redone with the deficits masked.
 constexpr double kHoleMinSize = 0.25;
-double MaxHoleHalfWidth(double r) { return std::max(1.0, 0.25 * r); }
-double MaxHoleDepth(double r) { return std::max(1.5, 0.5 * r); }
 const GaussCdfTable& Gauss() {
   static const GaussCdfTable table;
   return table;
