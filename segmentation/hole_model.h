@@ -58,6 +58,12 @@ class GaussCdfTable {
   std::vector<double> cdf_, pdf_;
 };
 
+// The one table of the segmentation's hole code (built on first use).
+inline const GaussCdfTable& Gauss() {
+  static const GaussCdfTable table;
+  return table;
+}
+
 // A hole's box (voxels): the fit's start (both are fitted) and its bounds; a marker is small beside
 // its particle (seed 003: 5-8 um wide, 8-12 um deep in spheres of ~50-100 um).
 constexpr double kHoleStartHalfWidth = 1.25, kHoleStartDepth = 3.0;

@@ -6,6 +6,7 @@
 
 #include "segmentation/cube_map.h"
 #include "segmentation/hole_model.h"
+#include "segmentation/voxel_fit.h"
 
 namespace tomosinter::refine_detail {
 namespace {
@@ -13,9 +14,8 @@ namespace {
 // Phi from the tabulated CDF (error < 4e-6, far below what a template needs; erfc per node was the
 // search's largest cost).
 double Phi(double z) {
-  static const GaussCdfTable table;
   double cdf, pdf;
-  table.At(z, &cdf, &pdf);
+  Gauss().At(z, &cdf, &pdf);
   return cdf;
 }
 
@@ -36,13 +36,6 @@ std::vector<double> LateralProfile(double a, double sigma, double rho_max) {
     l[k] = s / kRoll;
   }
   return l;
-}
-
-double MedianOf(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
 }
 
 }  // namespace
@@ -132,7 +125,7 @@ std::vector<HoleCandidate> SearchHoles(const std::vector<HoleSearchVoxel>& vox, 
     cell_z[c] = s_sum[c * nt] / (noise * std::sqrt(e_sum[c * nt]));
     abs_z.push_back(std::abs(cell_z[c]));
   }
-  const double scale = std::max(1.0, 1.4826 * MedianOf(abs_z));
+  const double scale = std::max(1.0, 1.4826 * Median(abs_z));
   // Matched-filter scores, per template, the better (more negative) one kept, at the directions that
   // can hold a hole: the cells whose own score is beyond -1.5 (a 2.5 x 3.5 voxel hole's strongest
   // cell reads -3.4..-4.8 at blur 1.5, SNR 5, where its matched score is -6..-7.5).

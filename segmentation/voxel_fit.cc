@@ -390,10 +390,6 @@ NormalEq Accumulate(const std::vector<ShellVoxel>& vox, const Vec7& p, const Bal
 // redone with the deficits masked.
 constexpr double kHoleNearMargin = 1.5;  // voxels beyond a hole's reach still evaluated with it
 constexpr double kHoleMinSize = 0.25;
-const GaussCdfTable& Gauss() {
-  static const GaussCdfTable table;
-  return table;
-}
 Vec3 FromCentre(const ShellVoxel& q, const Vec7& p) { return Vec3(q.dx - p(0), q.dy - p(1), q.dz - p(2)); }
 bool NearAnyHole(const Vec3& e, const Vec7& p, const std::vector<MarkerHole>& holes) {
   for (const MarkerHole& h : holes)
