@@ -80,7 +80,7 @@ class ThreadScope {
 
 // Mean of values within +-4 robust sigmas of their median (symmetric trim: unbiased for symmetric
 // noise, robust to marker holes, necks and walls). NaN when empty.
-double TrimmedMean(std::vector<float>& v) {
+double TrimmedMean(std::vector<float>& v, double max_lim = std::numeric_limits<double>::infinity()) {
   if (v.empty()) return std::nan("");
   const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
   std::nth_element(v.begin(), mid, v.end());
@@ -89,7 +89,7 @@ double TrimmedMean(std::vector<float>& v) {
   for (std::size_t i = 0; i < v.size(); ++i) dev[i] = static_cast<float>(std::abs(v[i] - med));
   const auto dmid = dev.begin() + static_cast<std::ptrdiff_t>(dev.size() / 2);
   std::nth_element(dev.begin(), dmid, dev.end());
-  const double lim = 4.0 * 1.4826 * std::max(static_cast<double>(*dmid), 1e-12);
+  const double lim = std::min(max_lim, 4.0 * 1.4826 * std::max(static_cast<double>(*dmid), 1e-12));
   double sum = 0.0;
   std::int64_t n = 0;
   for (float x : v)
@@ -136,7 +136,20 @@ GreyLevels LevelsFromSpheres(const Volume<T>& v, const std::vector<SphereVox>& s
         .push_back(static_cast<std::int32_t>(k));
   }
   const std::int64_t pstride = std::max<std::int64_t>(1, static_cast<std::int64_t>(std::cbrt(v.size() / 4e6)) + 1);
-  std::vector<float> pore;
+  // Far from every fitted sphere is not only pore: solid that no sphere explains (particles cut by
+  // the faces and not fitted, fragments, a container wall) lies there too, and in a dense packing,
+  // where little pore is far from all spheres, it can be most of the sample (a 128^3 packing at
+  // density 0.6 with a third of its particles cut by the faces, an independent phantom: the plain
+  // trimmed mean read the pore at half the contrast, and the grey density 0.22 for 0.60). So a
+  // voxel is taken only on the pore's side of the histogram's threshold and where no probe around
+  // it, at `margin` / 2 and `margin` in 26 directions (each probe the mean of a 2 x 2 x 2 block,
+  // against single-voxel noise), lies on the solid's side: the blurred edge of unexplained solid is
+  // left out with the solid (on that phantom it read the pore 4.5 % of the contrast high). The
+  // probes do not read the voxel itself, so the test does not bias its noise.
+  const double thr = start.threshold;
+  const bool pore_low = start.pore <= start.solid;
+  const auto pore_side = [&](double x) { return pore_low ? x < thr : x > thr; };
+  std::vector<std::int64_t> cand;  // linear indices
   for (std::int64_t z = 0; z < v.nz(); z += pstride)
     for (std::int64_t y = 0; y < v.ny(); y += pstride)
       for (std::int64_t x = 0; x < v.nx(); x += pstride) {
@@ -157,10 +170,46 @@ GreyLevels LevelsFromSpheres(const Volume<T>& v, const std::vector<SphereVox>& s
                 }
               }
             }
-        if (!near && static_cast<double>(v(x, y, z)) != mask) pore.push_back(static_cast<float>(v(x, y, z)));
+        const double val = static_cast<double>(v(x, y, z));
+        if (!near && val != mask && pore_side(val)) cand.push_back(x + v.nx() * (y + v.ny() * z));
       }
+  // At most ~2e5 of them are probed (the mean of 2e5 noise samples is known to 1/450 of their sigma).
+  const std::size_t cstride = std::max<std::size_t>(1, cand.size() / 200000);
+  std::vector<Eigen::Vector3d> probes;
+  for (int dz = -1; dz <= 1; ++dz)
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dx = -1; dx <= 1; ++dx)
+        if (dx != 0 || dy != 0 || dz != 0)
+          for (double r : {0.5 * margin, margin}) probes.push_back(r * Vec3(dx, dy, dz).normalized());
+  std::vector<float> pore;
+  for (std::size_t c = 0; c < cand.size(); c += cstride) {
+    const std::int64_t x = cand[c] % v.nx(), y = (cand[c] / v.nx()) % v.ny(), z = cand[c] / (v.nx() * v.ny());
+    bool clear = true;
+    for (const Vec3& o : probes) {
+      const std::int64_t px = x + static_cast<std::int64_t>(std::floor(o.x())),
+                         py = y + static_cast<std::int64_t>(std::floor(o.y())),
+                         pz = z + static_cast<std::int64_t>(std::floor(o.z()));
+      if (px < 0 || py < 0 || pz < 0 || px + 1 >= v.nx() || py + 1 >= v.ny() || pz + 1 >= v.nz()) continue;
+      double sum = 0.0;
+      int cnt = 0;
+      for (int k = 0; k < 8; ++k) {
+        const double w = static_cast<double>(v(px + (k & 1), py + ((k >> 1) & 1), pz + (k >> 2)));
+        if (w != mask) sum += w, ++cnt;
+      }
+      if (cnt > 0 && !pore_side(sum / cnt)) {
+        clear = false;
+        break;
+      }
+    }
+    if (clear) pore.push_back(static_cast<float>(v(x, y, z)));
+  }
+  // The symmetric window about the median is kept on the pore's side of the threshold (no truncation
+  // bias for symmetric noise).
   if (pore.size() >= 500) {
-    g.pore = TrimmedMean(pore);
+    std::vector<float> copy = pore;
+    const auto mid = copy.begin() + static_cast<std::ptrdiff_t>(copy.size() / 2);
+    std::nth_element(copy.begin(), mid, copy.end());
+    g.pore = TrimmedMean(pore, std::abs(thr - *mid));
   } else if (warnings) {
     warnings->push_back("too few pore voxels far from the spheres (" + std::to_string(pore.size()) +
                         "): pore grey level kept from the histogram");

@@ -127,6 +127,40 @@ TEST(SegmentationNeighbours, BlurredPackingIsFoundWholeAndOffSpheresAreFlagged) 
   }
 }
 
+// Solid that no fitted sphere explains (particles whose centres lie outside the volume, cut by its
+// faces: they are not sought) lies far from every fitted sphere, where the pore level is read. A dense
+// packing leaves little pure pore there, so before the fix that solid and its blurred edge were most
+// of the sample: an independent 128^3 phantom at density 0.6 read the pore at half the contrast and
+// the grey density 0.22 for 0.60. The pore level must stay the pore's, and the density follow.
+TEST(SegmentationNeighbours, PoreLevelIgnoresSolidNoSphereExplains) {
+  testing::PackingSceneOptions po;
+  po.shape = {96, 96, 96};
+  po.radius_vox = 10.0;
+  po.seed = 3;
+  auto scene = testing::MakePacking(po);
+  // Half-buried spheres on every face, centres 0.3 R outside the volume.
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(10.0, 86.0);
+  ParticleId next = 100000;
+  for (int face = 0; face < 6; ++face)
+    for (int k = 0; k < 6; ++k) {
+      Vec3 c(u(rng), u(rng), u(rng));
+      c(face / 2) = face % 2 == 0 ? -3.0 : 98.0;
+      scene.particles.Add(next++, c * 1e-6, 10e-6);
+    }
+  const VolumeF32 v = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, scene.render);
+  const auto res = SegmentScan(v, SegmentationOptions{});
+  const double contrast = scene.render.imaging.solid_grey - scene.render.imaging.pore_grey;
+  EXPECT_NEAR(res.summary.grey.pore, scene.render.imaging.pore_grey, 0.01 * contrast);
+  EXPECT_NEAR(res.summary.grey.solid, scene.render.imaging.solid_grey, 0.01 * contrast);
+  phantom::RenderOptions ro = scene.render;
+  ro.apply_imaging = false;
+  const VolumeF32 f = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, ro);
+  double fs = 0;
+  for (float x : f.span()) fs += x;
+  EXPECT_NEAR(res.scan.density_voxels, fs / f.size(), 0.003);
+}
+
 // Rows of R = 8 spheres joined by necks a/R = 0.5 (centres 1.875 R apart) at blur 1.5 and SNR 5: the
 // binned distance maxima overstate the radius by ~1.2 voxel and sit up to ~1.7 voxel off centre, and
 // with the suppression fraction 0.5 three of the 36 spheres were suppressed by their neighbours.
