@@ -11,6 +11,7 @@
 #include "core/units.h"
 #include "segmentation/refine.h"
 #include "segmentation/sampler.h"
+#include "segmentation/voxel_fit.h"  // refine_detail::Median
 
 namespace tomosinter {
 
@@ -166,6 +167,28 @@ template NoiseLevels EstimateNoise(const Volume<std::uint8_t>&, const std::vecto
 template NoiseLevels EstimateNoise(const Volume<std::uint16_t>&, const std::vector<SphereVox>&, const GreyLevels&, double);
 template NoiseLevels EstimateNoise(const Volume<float>&, const std::vector<SphereVox>&, const GreyLevels&, double);
 
+namespace {
+// Whether solid lies 6 voxels out from the surface of `sp` along the ray through q (the mean of the
+// 2 x 2 x 2 voxels about that point above half the contrast): a particle no listed sphere explains
+// (cut by a face and not fitted) touching this one there, whose blurred edge would otherwise lift
+// the outer profile. Near a contact the neighbour's surface bends away from this one's as rho^2 / 2R,
+// so the probe flags the directions within ~sqrt(12 R) voxels of it. False (no information) where
+// the probe leaves the volume.
+template <typename T>
+bool BesideUnexplainedSolid(const Sampler<T>& sampler, const Volume<T>& v, const SphereVox& sp, const Vec3& q) {
+  const Vec3 d = q - sp.centre_vox;
+  const double n = d.norm();
+  if (!(n > 0.0)) return false;
+  const Vec3 p = sp.centre_vox + d * ((sp.radius_vox + 6.0) / n);
+  const std::int64_t x = static_cast<std::int64_t>(std::floor(p.x())), y = static_cast<std::int64_t>(std::floor(p.y())),
+                     z = static_cast<std::int64_t>(std::floor(p.z()));
+  if (x < 0 || y < 0 || z < 0 || x + 1 >= v.nx() || y + 1 >= v.ny() || z + 1 >= v.nz()) return false;
+  double sum = 0.0;
+  for (int k = 0; k < 8; ++k) sum += sampler.Voxel(x + (k & 1), y + ((k >> 1) & 1), z + (k >> 2));
+  return sum > 4.0;
+}
+}  // namespace
+
 template <typename T>
 double EstimateDataSigma(const Volume<T>& v, const std::vector<SphereVox>& spheres, const GreyLevels& levels,
                          double fallback) {
@@ -226,17 +249,28 @@ double EstimateDataSigma(const Volume<T>& v, const std::vector<SphereVox>& spher
               break;
             }
           if (skip) continue;
+          if (u > 0.0 && BesideUnexplainedSolid(sampler, v, sp, q)) continue;
           sum[b] += sampler.Voxel(x, y, z);
           count[b] += 1.0;
         }
       }
   }
-  std::vector<double> sum(kBins, 0.0), count(kBins, 0.0);
-  for (std::size_t k = 0; k < n; ++k)
-    for (int b = 0; b < kBins; ++b) sum[b] += sum_of[k][b], count[b] += count_of[k][b];
-  std::vector<double> us, fs;
-  for (int b = 0; b < kBins; ++b)
-    if (count[b] > 0) us.push_back(-4.0 + 0.1 * b), fs.push_back(sum[b] / count[b]);
+  // Per bin, the median over the spheres of their own bin means, not the pooled mean: solid that no
+  // fitted sphere explains (a particle cut by a face and not fitted, touching an interior one) lifts
+  // the outer bins of the few spheres beside it where the outward probe above misses it, and in a
+  // dense packing the pooled profile rose again beyond u = 2 (to 0.14 at u = 4 on an independent
+  // 128^3 phantom at density 0.67, before the probe), which the erf fit read as a sharper edge
+  // (0.946 voxel for 1.041). A median of per-sphere means is unbiased for symmetric noise. Bins are
+  // used where at least 5 spheres have 3 voxels or more.
+  std::vector<double> us, fs, means;
+  for (int b = 0; b < kBins; ++b) {
+    means.clear();
+    for (std::size_t k = 0; k < n; ++k)
+      if (count_of[k][b] >= 3.0) means.push_back(sum_of[k][b] / count_of[k][b]);
+    if (means.size() < 5) continue;
+    us.push_back(-4.0 + 0.1 * b);
+    fs.push_back(refine_detail::Median(means));
+  }
   return FitErfWidth(us, fs, fallback);
 }
 

@@ -28,7 +28,8 @@ std::string SegmentationSummary::BriefReport() const {
      << " ambiguous pairs, " << num_markers << " marker holes\n";
   os << "grey levels: pore " << grey.pore << ", solid " << grey.solid << " (histogram " << grey_histogram.method
      << ": " << grey_histogram.pore << ", " << grey_histogram.solid << "); edge sigma " << edge_sigma_vox
-     << " vox" << (edge_sigma_estimated ? " (estimated)" : " (given)") << "\n";
+     << " vox" << (edge_sigma_estimated ? " (estimated)" : " (given)") << "; data sigma " << data_sigma_vox
+     << " vox (contacts)\n";
   os << "polarity: solid " << polarity << " (" << polarity_source;
   if (polarity_source == "auto")
     os << ": phase coverage by distance-maximum balls bright " << polarity_coverage_bright << ", dark " << polarity_coverage_dark;

@@ -1,11 +1,13 @@
 // Contacts benchmark: gap-versus-neck decisions on seeded pairs of spheres with known truth.
 // Each case renders 2 x 2 x 2 cells of 64^3 voxels, one pair per cell (radii 9-13 voxels, random
 // link direction), either separated by a surface gap g or joined by a Coble neck of radius a
-// (overlap h = a^2 / 2 R_eq, torus fillet), at a given PSF blur and SNR, two marker holes per sphere
+// (overlap h = a^2 / 2 R_eq, torus fillet) or by a plain lens (overlapping spheres, no fillet, the neck
+// radius the intersection circle's: what a simpler phantom generator draws), at a given PSF blur and
+// SNR, two marker holes per sphere
 // (kept off the link). The whole segmentation runs (sphere fit, estimated blur, contacts; manual grey
 // levels); the pairs are matched to the
 // truth and the table prints, per case, the confirmed necks, ambiguous and dropped pairs, precision
-// and recall of necks of a >= 1.5 voxel (issue 4) and the neck radius error RMS.
+// and recall of necks of a >= 1.5 voxel (issue 4), the neck radius error RMS and its mean (bias).
 // Usage: necks_bench [seeds=2] [truth_spheres=0]
 //   truth_spheres = 1 measures the contacts on the true spheres (MeasureContacts alone).
 #include <chrono>
@@ -28,12 +30,13 @@ namespace {
 struct Case {
   double gap = 0.0;   // > 0: separated pair with this surface gap (voxels)
   double neck = 0.0;  // > 0: Coble neck of this radius (voxels)
+  bool lens = false;  // with neck > 0: a plain lens whose intersection circle has that radius
   double blur = 1.0, snr = 10.0;
 };
 
 struct Tally {
   int pairs = 0, necks = 0, ambiguous = 0, dropped = 0, other = 0;
-  double se = 0.0;
+  double se = 0.0, sum = 0.0;
   int n_err = 0;
 };
 
@@ -60,13 +63,21 @@ Scene MakeScene(const Case& c, unsigned seed) {
         Vec3 n(nd(rng), nd(rng), nd(rng));
         n.normalize();
         const double r_eq = 2.0 * r1 * r2 / (r1 + r2);
-        const double d = c.neck > 0 ? r1 + r2 - c.neck * c.neck / (2.0 * r_eq) : r1 + r2 + c.gap;
+        double d = c.neck > 0 ? r1 + r2 - c.neck * c.neck / (2.0 * r_eq) : r1 + r2 + c.gap;
+        if (c.lens) {  // the distance whose intersection circle has radius c.neck (bisection)
+          double lo = std::max(r1, r2), hi = r1 + r2;
+          for (int it = 0; it < 100; ++it) {
+            const double m = 0.5 * (lo + hi), x = (m * m + r1 * r1 - r2 * r2) / (2.0 * m);
+            (r1 * r1 - x * x > c.neck * c.neck ? lo : hi) = m;
+          }
+          d = 0.5 * (lo + hi);
+        }
         const Vec3 mid = Vec3((cx + 0.5) * kCell, (cy + 0.5) * kCell, (cz + 0.5) * kCell) +
                          Vec3(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5);
         const Vec3 c1 = mid - 0.5 * d * n, c2 = mid + 0.5 * d * n;
         s.particles.Add(id, c1 * vs, r1 * vs);
         s.particles.Add(id + 1, c2 * vs, r2 * vs);
-        if (c.neck > 0) s.contacts.Add(id, id + 1, (r1 + r2 - d) * vs, c.neck * vs, kContactNeck);
+        if (c.neck > 0 && !c.lens) s.contacts.Add(id, id + 1, (r1 + r2 - d) * vs, c.neck * vs, kContactNeck);
         for (int p = 0; p < 2; ++p)
           for (int m = 0; m < 2; ++m) {
             Vec3 dir(nd(rng), nd(rng), nd(rng));
@@ -154,6 +165,7 @@ void RunCase(const Case& c, int seeds, bool truth_spheres, Tally& t, bool verbos
         ++t.necks;
         if (c.neck > 0) {
           t.se += std::pow(hit->neck_radius_vox - c.neck, 2);
+          t.sum += hit->neck_radius_vox - c.neck;
           ++t.n_err;
         }
       } else {
@@ -178,8 +190,9 @@ int main(int argc, char** argv) {
   std::vector<Case> kinds;
   for (const double g : {0.2, 0.5, 1.0, 1.5, 2.0}) kinds.push_back({g, 0.0});
   for (const double a : {1.0, 1.5, 2.0, 3.0, 4.5, 6.0}) kinds.push_back({0.0, a});
-  std::printf("%-9s %5s %5s %6s %6s %6s %6s %6s %8s %8s %8s\n", "case", "blur", "snr", "pairs", "necks",
-              "ambig", "drop", "other", "neck_rms", "prec", "recall");
+  for (const double a : {1.5, 2.0, 3.0, 4.5}) kinds.push_back({0.0, a, true});
+  std::printf("%-9s %5s %5s %6s %6s %6s %6s %6s %8s %9s %8s %8s\n", "case", "blur", "snr", "pairs", "necks",
+              "ambig", "drop", "other", "neck_rms", "neck_bias", "prec", "recall");
   for (const double blur : blurs)
     for (const double snr : snrs) {
       int tp = 0, fp = 0, fn = 0;  // necks of a >= 1.5 against gaps (ambiguous counted neither way)
@@ -188,16 +201,17 @@ int main(int argc, char** argv) {
         c.blur = blur, c.snr = snr;
         Tally t;
         RunCase(c, seeds, truth_spheres, t, verbose);
-        const std::string name = c.neck > 0 ? "neck " + std::to_string(c.neck).substr(0, 3)
+        const std::string name = c.neck > 0 ? (c.lens ? "lens " : "neck ") + std::to_string(c.neck).substr(0, 3)
                                             : "gap " + std::to_string(c.gap).substr(0, 3);
-        std::printf("%-9s %5.2f %5.1f %6d %6d %6d %6d %6d %8.3f\n", name.c_str(), blur, snr, t.pairs, t.necks,
-                    t.ambiguous, t.dropped, t.other, t.n_err ? std::sqrt(t.se / t.n_err) : NAN);
+        std::printf("%-9s %5.2f %5.1f %6d %6d %6d %6d %6d %8.3f %+9.3f\n", name.c_str(), blur, snr, t.pairs, t.necks,
+                    t.ambiguous, t.dropped, t.other, t.n_err ? std::sqrt(t.se / t.n_err) : NAN,
+                    t.n_err ? t.sum / t.n_err : NAN);
         if (c.neck >= 1.5) tp += t.necks, fn += t.pairs - t.necks;
         if (c.gap > 0) fp += t.necks;
       }
       const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      std::printf("%-9s %5.2f %5.1f %6s %6s %6s %6s %6s %8s %8.3f %8.3f  (%.1f s)\n", "total", blur, snr, "", "",
-                  "", "", "", "", tp + fp ? static_cast<double>(tp) / (tp + fp) : NAN,
+      std::printf("%-9s %5.2f %5.1f %6s %6s %6s %6s %6s %8s %9s %8.3f %8.3f  (%.1f s)\n", "total", blur, snr, "", "",
+                  "", "", "", "", "", tp + fp ? static_cast<double>(tp) / (tp + fp) : NAN,
                   tp + fn ? static_cast<double>(tp) / (tp + fn) : NAN, secs);
     }
   return 0;

@@ -83,6 +83,29 @@ Triangle MakeNeckedPair(const Vec3& c0, double a) {
   return t;
 }
 
+// The data's edge blur (PSF + partial volume) from the fitted spheres' mean radial profile: solid that
+// no listed sphere explains (a particle cut by a face and not fitted, touching a listed one) must not
+// sharpen it. Here the layer of a necked lattice at one face is left out of the list; before the
+// outward probes and the per-bin median over spheres the pooled profile rose again beyond u = 2 and
+// the erf fit read a sharper edge (an independent dense phantom: 0.946 voxel for 1.041, and its
+// small necks then read ~1 voxel wide). Truth: sqrt(psf^2 + 1/12), a Gaussian PSF after the voxel's box.
+TEST(SegmentationNecks, DataSigmaIgnoresSolidNoSphereExplains) {
+  auto scene = testing::MakeLattice({96, 96, 96}, 4, 4, 4, 9.0, 0.1, 0.35, 0.0, 0.5, 0, 3);
+  scene.render.imaging.snr = 20.0;
+  const VolumeF32 v = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, scene.render);
+  const GreyLevels levels{0.1, 1.0, 0.55, 0.0, 0.0, "manual"};
+  std::vector<SphereVox> all, part;
+  for (std::int64_t i = 0; i < scene.particles.size(); ++i) {
+    const SphereVox s{scene.particles.position_m[i] * 1e6, scene.particles.radius_m[i] * 1e6};
+    all.push_back(s);
+    if (s.centre_vox.x() > 30.0) part.push_back(s);  // the layer at the x = 0 face left out
+  }
+  const double truth = std::sqrt(1.0 + 1.0 / 12.0);
+  // Measured: 1.049 with all spheres listed; without the layer 1.021 before, 1.041 now.
+  EXPECT_NEAR(EstimateDataSigma(v, all, levels, 0.5), truth, 0.015 * truth);
+  EXPECT_NEAR(EstimateDataSigma(v, part, levels, 0.5), truth, 0.015 * truth);
+}
+
 TEST(SegmentationNecks, CommonNeighbourIsNotANeck) {
   const Shape3 shape{64, 72, 52};
   const GreyLevels levels{0.1, 1.0, 0.55, 0.0, 0.0, "manual"};
