@@ -451,6 +451,20 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
   const double roi_voxels = static_cast<double>(hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]);
   const double spacing_vox = std::max(o.measure.particle_density_spacing_vox, std::cbrt(roi_voxels / 2e6));
   scan.density_particles = SolidFractionInBox(ps, box, spacing_vox * vs);
+  // Sanity: the fitted spheres should fill most of the solid phase (0.88-1.0 on our phantoms, the
+  // bundled sample and independent ones, also with a third of the particles cut by the faces). The
+  // pore phase fitted as spheres (a scan with the solid dark under the default polarity bright)
+  // filled 0.51 of it, without any other sign.
+  if (!ps.empty() && scan.density_voxels > 0.05 && scan.density_particles < 0.75 * scan.density_voxels) {
+    std::ostringstream w;
+    w << "the fitted spheres fill only " << scan.density_particles << " of the volume against a solid fraction of "
+      << scan.density_voxels << " from the grey levels (less than 0.75 of it): the solid is not well described by the "
+      << "spheres found";
+    if (o.grey.method != "manual")
+      w << "; if the solid is the " << (o.grey.polarity == "dark" ? "bright" : "dark")
+        << " phase, set segmentation.grey.polarity = " << (o.grey.polarity == "dark" ? "bright" : "dark") << " (or auto)";
+    sum.warnings.push_back(w.str());
+  }
   if (!ps.empty()) {
     double mean_r = 0.0;
     for (double r : ps.radius_m) mean_r += r;

@@ -86,6 +86,16 @@ TEST(SegmentationPolarity, AutoGivesTheSameSpheresInBothPolarities) {
     for (std::int64_t t = 0; t < scene.particles.size(); ++t)
       matched += (wrong.scan.particles.position_m[k] - scene.particles.position_m[t]).norm() < 0.5 * scene.particles.radius_m[t];
   EXPECT_LT(matched, scene.particles.size());
+  // ... and says so: its "spheres" (inscribed in the pores) fill far less than the bright phase.
+  const auto says = [](const SegmentationSummary& s) {
+    for (const std::string& w : s.warnings)
+      if (w.find("fitted spheres fill only") != std::string::npos && w.find("polarity = dark") != std::string::npos)
+        return true;
+    return false;
+  };
+  EXPECT_TRUE(says(wrong.summary)) << wrong.scan.density_particles << " of " << wrong.scan.density_voxels;
+  EXPECT_FALSE(says(a.summary)) << a.scan.density_particles << " of " << a.scan.density_voxels;
+  EXPECT_FALSE(says(b.summary)) << b.scan.density_particles << " of " << b.scan.density_voxels;
 }
 
 TEST(SegmentationPolarity, ManualLevelsSetThePolarity) {
