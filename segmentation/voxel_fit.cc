@@ -818,12 +818,17 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   };
   // IRLS on the subset (least squares for two steps, then Tukey). A fit that leaves the shell's
   // reach (2 voxels from its origin) is, with modelled neighbours, followed with a shell collected
-  // about where it went, up to kMaxShells shells and 0.3 R (at least 2 voxels) from the start: a
+  // about where it went, up to kMaxShells shells and 0.5 R (at least 2 voxels) from the start: a
   // profile fit from a handful of profiles (a sphere with 6-10 necks, a marker hole facing one of
   // them) can start 2-3 voxels off, and the profile fit, 2 voxels off, stood where this fit stopped.
+  // The distance maximum of a small sphere with fat necks to larger ones, or of one cut by a face,
+  // lies up to ~0.4 R off its centre: with 0.3 R an independent dense phantom (numpy/scipy, SNR 5)
+  // kept two such spheres as their flagged profile fits 1.9 and 2.8 voxels off and lost 15 of 117
+  // spheres cut by the faces; with 0.5 R none is off by more than 0.31 and 5 are lost. (A fit that
+  // walks into a neighbour converges on it and is removed as its duplicate below the fit.)
   // Without the model the start is a profile fit from most of the sphere's directions.
   constexpr int kMaxShells = 3;
-  const double max_total = std::max(2.0, 0.3 * *radius);
+  const double max_total = std::max(2.0, 0.5 * *radius);
   for (int shell = 0;; ++shell) {
     vox = CollectShell(v, smp, nb, nb_balls, origin, r_shell, band, s_max, model, &zone_of, &zone_s);
     if (vox.size() < 200) return false;
