@@ -174,16 +174,20 @@ GreyLevels LevelsFromSpheres(const Volume<T>& v, const std::vector<SphereVox>& s
         const double val = static_cast<double>(v(x, y, z));
         if (!near && val != mask && pore_side(val)) cand.push_back(x + v.nx() * (y + v.ny() * z));
       }
-  // At most ~2e5 of them are probed (the mean of 2e5 noise samples is known to 1/450 of their sigma).
-  const std::size_t cstride = std::max<std::size_t>(1, cand.size() / 200000);
+  // At most ~5e4 of them are probed (the mean of 5e4 noise samples is known to 1/220 of their sigma:
+  // at SNR 5, 1e-3 of the contrast).
+  const std::size_t cstride = std::max<std::size_t>(1, cand.size() / 50000);
   std::vector<Eigen::Vector3d> probes;
   for (int dz = -1; dz <= 1; ++dz)
     for (int dy = -1; dy <= 1; ++dy)
       for (int dx = -1; dx <= 1; ++dx)
         if (dx != 0 || dy != 0 || dz != 0)
           for (double r : {0.5 * margin, margin}) probes.push_back(r * Vec3(dx, dy, dz).normalized());
-  std::vector<float> pore;
-  for (std::size_t c = 0; c < cand.size(); c += cstride) {
+  const std::int64_t num_probed = static_cast<std::int64_t>((cand.size() + cstride - 1) / cstride);
+  std::vector<char> keep(static_cast<std::size_t>(num_probed), 0);
+#pragma omp parallel for schedule(static)
+  for (std::int64_t k = 0; k < num_probed; ++k) {
+    const std::size_t c = static_cast<std::size_t>(k) * cstride;
     const std::int64_t x = cand[c] % v.nx(), y = (cand[c] / v.nx()) % v.ny(), z = cand[c] / (v.nx() * v.ny());
     bool clear = true;
     for (const Vec3& o : probes) {
@@ -202,8 +206,14 @@ GreyLevels LevelsFromSpheres(const Volume<T>& v, const std::vector<SphereVox>& s
         break;
       }
     }
-    if (clear) pore.push_back(static_cast<float>(v(x, y, z)));
+    keep[static_cast<std::size_t>(k)] = clear;
   }
+  std::vector<float> pore;
+  for (std::int64_t k = 0; k < num_probed; ++k)
+    if (keep[static_cast<std::size_t>(k)]) {
+      const std::int64_t i = cand[static_cast<std::size_t>(k) * cstride];
+      pore.push_back(static_cast<float>(v(i % v.nx(), (i / v.nx()) % v.ny(), i / (v.nx() * v.ny()))));
+    }
   // The symmetric window about the median is kept on the pore's side of the threshold (no truncation
   // bias for symmetric noise).
   if (pore.size() >= 500) {
