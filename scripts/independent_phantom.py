@@ -17,7 +17,7 @@ Compare with scripts/compare_independent.py.
 
 Usage: independent_phantom.py PREFIX [--edge 128] [--seed 1] [--psf 1.0] [--snr 10] [--holes 2]
        [--rmin 8] [--rmax 14] [--neck-min 0.1] [--neck-max 0.5] [--pore 9000] [--solid 21000]
-       [--dtype uint16|uint8|float32]
+       [--dtype uint16|uint8|float32] [--cupping 0.05]
 """
 import argparse
 import json
@@ -88,6 +88,8 @@ def main():
     ap.add_argument("--pore", type=float, default=9000.0)
     ap.add_argument("--solid", type=float, default=21000.0)
     ap.add_argument("--dtype", choices=["uint16", "uint8", "float32"], default="uint16")
+    ap.add_argument("--cupping", type=float, default=0.0,
+                    help="beam-hardening cupping: the contrast falls by this fraction from the rim to the axis (z)")
     a = ap.parse_args()
     if not (a.edge >= 16 and 0 < a.rmin <= a.rmax and 0 <= a.neck_min <= a.neck_max < 1 and a.snr > 0 and a.psf >= 0):
         sys.exit("independent_phantom: need edge >= 16, 0 < rmin <= rmax, 0 <= neck-min <= neck-max < 1, snr > 0, psf >= 0")
@@ -116,7 +118,12 @@ def main():
     frac = fine.reshape(n, ss, n, ss, n, ss).mean(axis=(1, 3, 5))
     del fine
     img = ndimage.gaussian_filter(frac, a.psf, mode="nearest") if a.psf > 0 else frac
-    vol = a.pore + (a.solid - a.pore) * img + rng.normal(0.0, abs(a.solid - a.pore) / a.snr, img.shape)
+    contrast = a.solid - a.pore
+    if a.cupping:
+        yy, xx = np.mgrid[0:n, 0:n]
+        rho2 = ((xx - (n - 1) / 2) ** 2 + (yy - (n - 1) / 2) ** 2) / (n / 2) ** 2
+        contrast = contrast * (1.0 - a.cupping * (1.0 - np.minimum(rho2, 1.0)))[None, :, :]
+    vol = a.pore + contrast * img + rng.normal(0.0, abs(a.solid - a.pore) / a.snr, img.shape)
     if a.dtype == "uint16":
         vol = np.clip(np.rint(vol), 0, 65535).astype("<u2")
     elif a.dtype == "uint8":
@@ -129,7 +136,7 @@ def main():
                    "origin_m": [0.0, 0.0, 0.0]}, f)
     with open(a.prefix + "_truth.json", "w") as f:
         json.dump({"edge": n, "psf_vox": a.psf, "snr": a.snr, "pore": a.pore, "solid": a.solid,
-                   "density_volume": float(frac.mean()), "seed": a.seed}, f)
+                   "density_volume": float(frac.mean()), "seed": a.seed, "cupping": a.cupping}, f)
     with open(a.prefix + "_truth_particles.csv", "w") as f:
         f.write("id,x,y,z,r\n")
         for k, (c, r) in enumerate(zip(pos, rad)):
