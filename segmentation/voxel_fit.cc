@@ -527,7 +527,7 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
   const double s0 = std::max(0.01 * std::abs(p(5)), 1.4826 * Median(buf));
   std::vector<char> drop(n, 0);
   // 1. Neck zones.
-  constexpr double kBin = 0.5;
+  constexpr double kBin = 0.5, kZoneMismatch = 0.02;
   const int bins = static_cast<int>(std::ceil((s_max - s_lo) / kBin));
   if (num_nb > 0 && bins > 0) {
     std::vector<double> sum(static_cast<std::size_t>(num_nb) * bins, 0.0), cnt(sum.size(), 0.0);
@@ -541,7 +541,14 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
     for (int k = 0; k < num_nb; ++k)
       for (int b = bins - 1; b >= 0; --b) {
         const double c = cnt[k * bins + b];
-        if (c >= 8 && std::abs(sum[k * bins + b]) > 4.0 * s0 * std::sqrt(c)) {
+        // Beyond 4 standard errors of the noise and beyond the model's own accuracy beside a
+        // neighbour, kZoneMismatch of the contrast: a neighbour's fitted sphere 0.05 voxel off moves
+        // its blurred edge's value by up to 0.05 / (sigma sqrt(2 pi)), ~1.3 % at sigma 1.5. Without
+        // this floor, at high SNR every such mismatch was significant and the zones grew to the whole
+        // shell: on an independent PSF 1.5, SNR 50 packing 135 of 151 spheres kept less than 30 % of
+        // their shell, one ended 1.8 voxels off (centre RMS 0.169); with it 0.048. At SNR 10 the noise
+        // term is the larger and nothing changes.
+        if (c >= 8 && std::abs(sum[k * bins + b]) > std::max(4.0 * s0 * std::sqrt(c), kZoneMismatch * std::abs(p(5)) * c)) {
           edge[k] = s_lo + (b + 1) * kBin + sigma;
           break;
         }

@@ -11,7 +11,7 @@ Each bound guards a fault this generator found that our own phantoms did not sho
   ~0.65 voxel too wide (RMS 0.86);
 - voxel fits held within 0.3 R of a distance maximum that lies up to 0.4 R off (spheres cut by the
   faces lost, two spheres 2-3 voxels off at SNR 5).
-Measured on this case: inside 61/61, centre RMS 0.037, radius RMS 0.015, face-cut 59/59, no false
+Measured on the PSF 1, SNR 10 case: inside 61/61, centre RMS 0.037, radius RMS 0.015, face-cut 59/59, no false
 particle, necks 241/243 (precision 292/292), neck RMS 0.53 (bias +0.33: a plain lens reads wider
 than it is, the issue's 0.5 is missed here), density 0.6512 for 0.6503.
 Usage: independent_phantom_test.py TOMOSINTER SCRIPTS_DIR. Exit 77 (skipped) where numpy or scipy
@@ -34,14 +34,18 @@ def main():
     sys.path.insert(0, scripts)
     from compare_independent import compare
 
-    with tempfile.TemporaryDirectory() as tmp:
-        prefix = os.path.join(tmp, "ind")
-        subprocess.run([sys.executable, os.path.join(scripts, "independent_phantom.py"), prefix, "--edge", "96",
-                        "--seed", "1", "--psf", "1.0", "--snr", "10"], check=True)
-        subprocess.run([tomosinter, "segment", prefix + ".raw", "-o", os.path.join(tmp, "e.h5"), "--csv",
-                        os.path.join(tmp, "csv")], check=True, stdout=subprocess.DEVNULL)
-        r = compare(prefix, os.path.join(tmp, "csv"))
-    print(r)
+    def run(psf, snr):
+        with tempfile.TemporaryDirectory() as tmp:
+            prefix = os.path.join(tmp, "ind")
+            subprocess.run([sys.executable, os.path.join(scripts, "independent_phantom.py"), prefix, "--edge", "96",
+                            "--seed", "1", "--psf", str(psf), "--snr", str(snr)], check=True)
+            subprocess.run([tomosinter, "segment", prefix + ".raw", "-o", os.path.join(tmp, "e.h5"), "--csv",
+                            os.path.join(tmp, "csv")], check=True, stdout=subprocess.DEVNULL)
+            r = compare(prefix, os.path.join(tmp, "csv"))
+        print(f"PSF {psf}, SNR {snr}: {r}")
+        return r
+
+    r = run(1.0, 10)
     checks = [
         ("every sphere inside found", r["found"] == r["inside"]),
         ("face-cut spheres found >= 95 %", r["cut_found"] >= 0.95 * r["cut"]),
@@ -52,6 +56,15 @@ def main():
         ("neck recall >= 0.97", r["necks_found"] >= 0.97 * r["necks"]),
         ("neck precision >= 0.99", r["confirmed_true"] >= 0.99 * r["confirmed"]),
         ("neck radius RMS <= 0.6 and |bias| <= 0.4 voxel", r["neck_rms"] <= 0.6 and abs(r["neck_mean"]) <= 0.4),
+    ]
+    # PSF 1.5 at SNR 50: the neck zones' mismatch floor (voxel_fit.cc, kZoneMismatch). Without it the
+    # zones took most of each shell at high SNR: centre RMS 0.097, radius RMS 0.067 and mean -0.040
+    # here; with it 0.057, 0.026 and -0.003 (60 of the 61 spheres inside found).
+    h = run(1.5, 50)
+    checks += [
+        ("PSF 1.5 SNR 50: spheres inside found >= 98 %", h["found"] >= 0.98 * h["inside"]),
+        ("PSF 1.5 SNR 50: centre RMS <= 0.08 voxel", h["centre_rms"] <= 0.08),
+        ("PSF 1.5 SNR 50: radius RMS <= 0.04 and |mean| <= 0.02 voxel", h["radius_rms"] <= 0.04 and abs(h["radius_mean"]) <= 0.02),
     ]
     failed = [name for name, ok in checks if not ok]
     for name in failed:
