@@ -516,12 +516,18 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
     for (std::size_t i = 0; i < n; ++i)
       if (model && st[i].valid) balls[i] = NeighbourBall(st[i].radius, std::max(0.3, data_sigma));
     const Sampler<T> smp(v, levels, false);
-    // Two rounds: the second refits, from its first result, every sphere facing which a neighbour's
-    // surface moved by more than a quarter voxel in the first, with the neighbours' voxel-fitted
-    // spheres (in dense packings the profile fits the first round models them with are off by a few
-    // 0.1 voxel, and about a third of such an error leaks into the sphere's fit).
+    // Three rounds: each after the first refits, from its last result, every sphere facing which a
+    // neighbour's surface moved by more than kRedoShift in the round before, with the neighbours'
+    // latest voxel fits (in dense packings the profile fits the first round models them with are off
+    // by a few 0.1 voxel, and about a third of such an error leaks into the sphere's fit). Until
+    // 2026-12-22 two rounds and a quarter voxel: a third round at 0.1 voxel took the centre RMS of
+    // our R 10 packing at blur 1.5 from 0.048 to 0.036 (SNR 10) and from 0.073 to 0.056 (SNR 5), of
+    // an independent PSF 1.5 packing from 0.067 to 0.052, at ~25 % more refinement CPU on those dense
+    // packings and none on the speed benchmark's (its first fits hold).
+    constexpr int kRounds = 3;
+    constexpr double kRedoShift = 0.1;
     std::vector<char> redo(n, 1), ok(n, 0);
-    for (int round = 0; round < (model ? 2 : 1); ++round) {
+    for (int round = 0; round < (model ? kRounds : 1); ++round) {
 #pragma omp parallel for schedule(dynamic, 4)
       for (std::size_t i = 0; i < n; ++i) {
         if (!out[i].valid || !redo[i]) continue;
@@ -548,7 +554,7 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
           ok[i] = 1;
         }
       }
-      if (round == 1 || !model) break;
+      if (round == kRounds - 1 || !model) break;
       std::vector<char> moved(n, 0);
       std::vector<State> first = st;
       for (std::size_t i = 0; i < n; ++i)
@@ -560,11 +566,11 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
       for (std::size_t i = 0; i < n; ++i) {
         redo[i] = 0;
         for (Neighbour& nb : nbs[i]) {
-          // The neighbour's surface facing this sphere moved by more than a quarter voxel.
+          // The neighbour's surface facing this sphere moved by more than kRedoShift.
           const std::size_t j = nb.index;
           const Vec3 u = (st[i].centre - first[j].centre).normalized();
           const double shift = (st[j].centre - first[j].centre).dot(u) + st[j].radius - first[j].radius;
-          redo[i] = redo[i] || (moved[j] && std::abs(shift) > 0.25);
+          redo[i] = redo[i] || (moved[j] && std::abs(shift) > kRedoShift);
           nb.centre = st[j].centre;
           nb.radius = st[j].radius;
         }
