@@ -678,10 +678,18 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
       removed.push_back(centre_dir[c]);
     }
     {
+      // The search reads the neck zones too, less their lenses (s < 0, counted twice by the sum of
+      // balls): a hole beside or under a neck would otherwise lose the part of its footprint the zone
+      // takes (most of the holes it missed lay 10-20 degrees from the truth). Until 2026-12-22 the
+      // zones were left out: 4,357 of 5,580 holes found over our 63 cases with 520 reported ones
+      // matching none; now 5,200 with 173, centre RMS unchanged (geometric mean 1.000); on the
+      // bundled sample 100-128 of 134 per scan at 2.1-3.0 degrees RMS instead of 76-97 at 3.9-4.5.
+      // (With the zones' mismatch floor and three fit rounds, the noise-free packing test that this
+      // variant failed in session 12, worst centre 0.071 against 0.07, reads 0.022.)
       std::vector<HoleSearchVoxel> sv;
       sv.reserve(n);
       for (std::size_t i = 0; i < n; ++i)
-        if (!drop[i])
+        if (!drop[i] || zone_s[i] >= 0.0f)
           sv.push_back({static_cast<float>(vox[i].dx - p(0)), static_cast<float>(vox[i].dy - p(1)),
                         static_cast<float>(vox[i].dz - p(2)), res[i]});
       const std::vector<HoleCandidate> found =
