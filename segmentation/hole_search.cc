@@ -6,7 +6,7 @@
 
 #include "segmentation/cube_map.h"
 #include "segmentation/hole_model.h"
-#include "segmentation/voxel_fit.h"
+#include "segmentation/robust_stats.h"
 
 namespace tomosinter::refine_detail {
 namespace {

@@ -11,7 +11,7 @@
 #include "core/units.h"
 #include "segmentation/refine.h"
 #include "segmentation/sampler.h"
-#include "segmentation/voxel_fit.h"  // refine_detail::Median
+#include "segmentation/robust_stats.h"
 
 namespace tomosinter {
 
@@ -169,23 +169,20 @@ template NoiseLevels EstimateNoise(const Volume<float>&, const std::vector<Spher
 
 namespace {
 // Whether solid lies 6 voxels out from the surface of `sp` along the ray through q (the mean of the
-// 2 x 2 x 2 voxels about that point above half the contrast): a particle no listed sphere explains
-// (cut by a face and not fitted) touching this one there, whose blurred edge would otherwise lift
-// the outer profile. Near a contact the neighbour's surface bends away from this one's as rho^2 / 2R,
-// so the probe flags the directions within ~sqrt(12 R) voxels of it. False (no information) where
-// the probe leaves the volume.
+// 2 x 2 x 2 voxels about that point beyond the levels' threshold): a particle no listed sphere
+// explains (cut by a face and not fitted) touching this one there, whose blurred edge would
+// otherwise lift the outer profile. Near a contact the neighbour's surface bends away from this
+// one's as rho^2 / 2R, so the probe flags the directions within ~sqrt(12 R) voxels of it. False (no
+// information) where the probe leaves the volume.
 template <typename T>
-bool BesideUnexplainedSolid(const Sampler<T>& sampler, const Volume<T>& v, const SphereVox& sp, const Vec3& q) {
+bool BesideUnexplainedSolid(const Volume<T>& v, const GreyLevels& levels, const SphereVox& sp, const Vec3& q) {
   const Vec3 d = q - sp.centre_vox;
   const double n = d.norm();
   if (!(n > 0.0)) return false;
   const Vec3 p = sp.centre_vox + d * ((sp.radius_vox + 6.0) / n);
-  const std::int64_t x = static_cast<std::int64_t>(std::floor(p.x())), y = static_cast<std::int64_t>(std::floor(p.y())),
-                     z = static_cast<std::int64_t>(std::floor(p.z()));
-  if (x < 0 || y < 0 || z < 0 || x + 1 >= v.nx() || y + 1 >= v.ny() || z + 1 >= v.nz()) return false;
-  double sum = 0.0;
-  for (int k = 0; k < 8; ++k) sum += sampler.Voxel(x + (k & 1), y + ((k >> 1) & 1), z + (k >> 2));
-  return sum > 4.0;
+  const double g = BlockMean2(v, static_cast<std::int64_t>(std::floor(p.x())), static_cast<std::int64_t>(std::floor(p.y())),
+                              static_cast<std::int64_t>(std::floor(p.z())));
+  return (g - levels.pore) / (levels.solid - levels.pore) > 0.5;  // false for NaN
 }
 }  // namespace
 
@@ -249,7 +246,7 @@ double EstimateDataSigma(const Volume<T>& v, const std::vector<SphereVox>& spher
               break;
             }
           if (skip) continue;
-          if (u > 0.0 && BesideUnexplainedSolid(sampler, v, sp, q)) continue;
+          if (u > 0.0 && BesideUnexplainedSolid(v, levels, sp, q)) continue;
           sum[b] += sampler.Voxel(x, y, z);
           count[b] += 1.0;
         }
@@ -269,7 +266,7 @@ double EstimateDataSigma(const Volume<T>& v, const std::vector<SphereVox>& spher
       if (count_of[k][b] >= 3.0) means.push_back(sum_of[k][b] / count_of[k][b]);
     if (means.size() < 5) continue;
     us.push_back(-4.0 + 0.1 * b);
-    fs.push_back(refine_detail::Median(means));
+    fs.push_back(Median(means));
   }
   return FitErfWidth(us, fs, fallback);
 }

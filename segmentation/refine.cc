@@ -28,8 +28,6 @@ std::vector<Vec3> FibonacciDirections(int n) {
 
 double FitErfWidth(const std::vector<double>& us, const std::vector<double>& fs, double fallback);
 
-using refine_detail::Median;
-
 SphereFit FitSphere(const std::vector<Vec3>& points, const std::string& loss, double k, double min_scale) {
   SphereFit fit;
   const std::size_t n = points.size();

@@ -10,6 +10,21 @@
 
 namespace tomosinter {
 
+// Mean grey value of the 2 x 2 x 2 voxels whose low corner is (x, y, z), leaving out voxels equal
+// to `mask` (NaN: none); NaN where the block leaves the volume or holds only masked voxels. A probe
+// of the local phase that single-voxel noise does not flip.
+template <typename T>
+double BlockMean2(const Volume<T>& v, std::int64_t x, std::int64_t y, std::int64_t z, double mask = std::nan("")) {
+  if (x < 0 || y < 0 || z < 0 || x + 1 >= v.nx() || y + 1 >= v.ny() || z + 1 >= v.nz()) return std::nan("");
+  double sum = 0.0;
+  int count = 0;
+  for (int k = 0; k < 8; ++k) {
+    const double g = static_cast<double>(v(x + (k & 1), y + ((k >> 1) & 1), z + (k >> 2)));
+    if (g != mask) sum += g, ++count;
+  }
+  return count > 0 ? sum / count : std::nan("");
+}
+
 template <typename T>
 class Sampler {
  public:

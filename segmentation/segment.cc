@@ -80,8 +80,10 @@ class ThreadScope {
 };
 
 // Mean of values within +-4 robust sigmas of their median (symmetric trim: unbiased for symmetric
-// noise, robust to marker holes, necks and walls). NaN when empty.
-double TrimmedMean(std::vector<float>& v, double max_lim = std::numeric_limits<double>::infinity()) {
+// noise, robust to marker holes, necks and walls), the window narrowed where needed so as not to
+// reach `bound` (NaN: no bound; a sample cut at a threshold keeps its window on its own side, no
+// truncation bias). NaN when empty.
+double TrimmedMean(std::vector<float>& v, double bound = std::nan("")) {
   if (v.empty()) return std::nan("");
   const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
   std::nth_element(v.begin(), mid, v.end());
@@ -90,7 +92,8 @@ double TrimmedMean(std::vector<float>& v, double max_lim = std::numeric_limits<d
   for (std::size_t i = 0; i < v.size(); ++i) dev[i] = static_cast<float>(std::abs(v[i] - med));
   const auto dmid = dev.begin() + static_cast<std::ptrdiff_t>(dev.size() / 2);
   std::nth_element(dev.begin(), dmid, dev.end());
-  const double lim = std::min(max_lim, 4.0 * 1.4826 * std::max(static_cast<double>(*dmid), 1e-12));
+  double lim = 4.0 * 1.4826 * std::max(static_cast<double>(*dmid), 1e-12);
+  if (!std::isnan(bound)) lim = std::min(lim, std::abs(bound - med));
   double sum = 0.0;
   std::int64_t n = 0;
   for (float x : v)
@@ -174,6 +177,9 @@ GreyLevels LevelsFromSpheres(const Volume<T>& v, const std::vector<SphereVox>& s
         const double val = static_cast<double>(v(x, y, z));
         if (!near && val != mask && pore_side(val)) cand.push_back(x + v.nx() * (y + v.ny() * z));
       }
+  const auto voxel_of = [&](std::int64_t i) {
+    return Eigen::Array<std::int64_t, 3, 1>(i % v.nx(), (i / v.nx()) % v.ny(), i / (v.nx() * v.ny()));
+  };
   // At most ~5e4 of them are probed (the mean of 5e4 noise samples is known to 1/220 of their sigma:
   // at SNR 5, 1e-3 of the contrast).
   const std::size_t cstride = std::max<std::size_t>(1, cand.size() / 50000);
@@ -187,21 +193,14 @@ GreyLevels LevelsFromSpheres(const Volume<T>& v, const std::vector<SphereVox>& s
   std::vector<char> keep(static_cast<std::size_t>(num_probed), 0);
 #pragma omp parallel for schedule(static)
   for (std::int64_t k = 0; k < num_probed; ++k) {
-    const std::size_t c = static_cast<std::size_t>(k) * cstride;
-    const std::int64_t x = cand[c] % v.nx(), y = (cand[c] / v.nx()) % v.ny(), z = cand[c] / (v.nx() * v.ny());
+    const auto q = voxel_of(cand[static_cast<std::size_t>(k) * cstride]);
     bool clear = true;
     for (const Vec3& o : probes) {
-      const std::int64_t px = x + static_cast<std::int64_t>(std::floor(o.x())),
-                         py = y + static_cast<std::int64_t>(std::floor(o.y())),
-                         pz = z + static_cast<std::int64_t>(std::floor(o.z()));
-      if (px < 0 || py < 0 || pz < 0 || px + 1 >= v.nx() || py + 1 >= v.ny() || pz + 1 >= v.nz()) continue;
-      double sum = 0.0;
-      int cnt = 0;
-      for (int k = 0; k < 8; ++k) {
-        const double w = static_cast<double>(v(px + (k & 1), py + ((k >> 1) & 1), pz + (k >> 2)));
-        if (w != mask) sum += w, ++cnt;
-      }
-      if (cnt > 0 && !pore_side(sum / cnt)) {
+      // A probe outside the volume (NaN) tells nothing.
+      const double m = BlockMean2(v, q(0) + static_cast<std::int64_t>(std::floor(o.x())),
+                                  q(1) + static_cast<std::int64_t>(std::floor(o.y())),
+                                  q(2) + static_cast<std::int64_t>(std::floor(o.z())), mask);
+      if (!std::isnan(m) && !pore_side(m)) {
         clear = false;
         break;
       }
@@ -211,16 +210,11 @@ GreyLevels LevelsFromSpheres(const Volume<T>& v, const std::vector<SphereVox>& s
   std::vector<float> pore;
   for (std::int64_t k = 0; k < num_probed; ++k)
     if (keep[static_cast<std::size_t>(k)]) {
-      const std::int64_t i = cand[static_cast<std::size_t>(k) * cstride];
-      pore.push_back(static_cast<float>(v(i % v.nx(), (i / v.nx()) % v.ny(), i / (v.nx() * v.ny()))));
+      const auto q = voxel_of(cand[static_cast<std::size_t>(k) * cstride]);
+      pore.push_back(static_cast<float>(v(q(0), q(1), q(2))));
     }
-  // The symmetric window about the median is kept on the pore's side of the threshold (no truncation
-  // bias for symmetric noise).
   if (pore.size() >= 500) {
-    std::vector<float> copy = pore;
-    const auto mid = copy.begin() + static_cast<std::ptrdiff_t>(copy.size() / 2);
-    std::nth_element(copy.begin(), mid, copy.end());
-    g.pore = TrimmedMean(pore, std::abs(thr - *mid));
+    g.pore = TrimmedMean(pore, thr);
   } else if (warnings) {
     warnings->push_back("too few pore voxels far from the spheres (" + std::to_string(pore.size()) +
                         "): pore grey level kept from the histogram");

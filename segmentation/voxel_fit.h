@@ -10,16 +10,11 @@
 
 #include "core/types.h"
 #include "core/volume.h"
+#include "segmentation/robust_stats.h"
 #include "segmentation/sampler.h"
 
 namespace tomosinter::refine_detail {
 
-inline double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
-}
 
 struct Neighbour {
   Vec3 centre;
