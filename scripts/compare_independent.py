@@ -8,6 +8,7 @@ Counted as issue 4 counts them (voxel units):
 - spheres fully inside the volume: found (a segmented centre within half the radius), centre and
   radius error RMS (all of them, flagged ones included), the worst centre;
 - spheres whose centre lies inside but which the faces cut: found;
+- spheres whose centre lies outside the volume (at most 0.3 R beyond a face here): found;
 - false particles: segmented spheres farther than half their radius from every truth centre;
 - necks of radius >= 1.5 between two matched spheres, centred more than 2 voxels inside the volume
   (those nearer a face, whose link leaves the volume, are counted apart): recall (confirmed, flag 2 without 1),
@@ -45,6 +46,7 @@ def compare(prefix, csv_dir):
     sx = np.stack([S["x_vox"], S["y_vox"], S["z_vox"]], axis=1) if S else np.zeros((0, 3))
     inside = np.all((tx - T["r"][:, None] > 0) & (tx + T["r"][:, None] < n - 1), axis=1)
     centre_in = np.all((tx >= -0.5) & (tx <= n - 0.5), axis=1)
+    centre_out = ~centre_in
     t2s, ce, re = {}, [], []
     for i in range(len(tx)):
         if len(sx) == 0:
@@ -99,6 +101,7 @@ def compare(prefix, csv_dir):
     return {
         "inside": int(inside.sum()), "found": len(ce),
         "cut": int((centre_in & ~inside).sum()), "cut_found": sum(1 for t in t2s if centre_in[t] and not inside[t]),
+        "outside": int(centre_out.sum()), "outside_found": sum(1 for t in t2s if centre_out[t]),
         "false": false, "centre_rms": rms(ce), "centre_max": float(max(ce)) if ce else float("nan"),
         "radius_rms": rms(re), "radius_mean": float(np.mean(re)) if re else float("nan"),
         "necks": total, "necks_found": hit, "necks_ambiguous": ambiguous, "necks_at_faces": at_faces,
@@ -117,7 +120,8 @@ def main():
     r = compare(sys.argv[1], sys.argv[2])
     print(f"spheres inside: {r['found']}/{r['inside']} found, centre RMS {r['centre_rms']:.4f} (max {r['centre_max']:.3f}), "
           f"radius RMS {r['radius_rms']:.4f} (mean {r['radius_mean']:+.4f}) voxel")
-    print(f"spheres cut by the faces (centre inside): {r['cut_found']}/{r['cut']} found; false particles: {r['false']}")
+    print(f"spheres cut by the faces (centre inside): {r['cut_found']}/{r['cut']} found; "
+          f"centre outside: {r['outside_found']}/{r['outside']} found; false particles: {r['false']}")
     print(f"necks a >= 1.5: {r['necks_found']}/{r['necks']} confirmed, {r['necks_ambiguous']} ambiguous "
           f"({r['necks_at_faces']} more at the faces, not counted); "
           f"precision {r['confirmed_true']}/{r['confirmed']}; neck radius RMS {r['neck_rms']:.3f} (mean {r['neck_mean']:+.3f}) voxel")

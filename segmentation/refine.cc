@@ -409,6 +409,42 @@ std::vector<std::vector<Neighbour>> FindNeighbours(const std::vector<State>& st,
   return out;
 }
 
+// Starts for a sphere cut by the volume's faces whose centre may lie outside (a particle at the
+// edge of the field of view). Its distance maximum sits inside, near the face, with the radius of
+// the largest ball the visible part holds: up to ~0.5 R from the centre and ~0.5 R short, beyond
+// the voxel fit's reach from that start. The candidate's ball fixes the sphere's far side along the
+// faces' outward normal n (p = c - r n, at D = r + the gap to the nearest cut face); a sphere whose
+// centre lies t R beyond that face has R = D / (1 - t). Returns (centre, radius) for t = 0.1, 0.25,
+// 0.4; empty where the candidate's ball does not come within 1.5 voxels of any face.
+std::vector<std::pair<Vec3, double>> FaceStarts(const Candidate& cd, const double extent[3]) {
+  Vec3 n = Vec3::Zero();
+  double gap = std::numeric_limits<double>::max();
+  for (int k = 0; k < 3; ++k) {
+    const double lo = cd.centre_vox[k] + 0.5, hi = extent[k] - 0.5 - cd.centre_vox[k];
+    if (lo < cd.radius_vox + 1.5) n[k] -= 1.0, gap = std::min(gap, lo);
+    if (hi < cd.radius_vox + 1.5) n[k] += 1.0, gap = std::min(gap, hi);
+  }
+  std::vector<std::pair<Vec3, double>> starts;
+  if (n.squaredNorm() == 0) return starts;
+  n.normalize();
+  const Vec3 far = cd.centre_vox - cd.radius_vox * n;
+  const double d = cd.radius_vox + std::max(0.0, gap);
+  for (double t : {0.1, 0.25, 0.4}) starts.emplace_back(far + d / (1.0 - t) * n, d / (1.0 - t));
+  return starts;
+}
+
+// Share of a sphere's volume inside the volume's extent, as the product over the axes of the caps'
+// shares (exact for one cut face, a close estimate for edges and corners).
+double InsideShare(const Vec3& c, double r, const double extent[3]) {
+  auto cap = [r](double h) {  // share of the sphere within h of its far side, h in [0, 2r]
+    h = std::clamp(h, 0.0, 2.0 * r);
+    return h * h * (3.0 * r - h) / (4.0 * r * r * r);
+  };
+  double share = 1.0;
+  for (int k = 0; k < 3; ++k) share *= cap(r + c[k] + 0.5) + cap(r + extent[k] - 0.5 - c[k]) - 1.0;
+  return share;
+}
+
 }  // namespace
 
 double FitErfWidth(const std::vector<double>& us, const std::vector<double>& fs, double fallback) {
@@ -524,7 +560,15 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
     // packings and none on the speed benchmark's (its first fits hold).
     constexpr int kRounds = 3;
     constexpr double kRedoShift = 0.1;
+    constexpr double kFaceReach = 0.8;
+    constexpr int kFaceShells = 5;
+    constexpr double kFaceMinShare = 0.2;
     std::vector<char> redo(n, 1), ok(n, 0);
+    // A face start's fit is "small" below 0.7 of the median radius of the spheres the profiles found.
+    std::vector<double> profile_radii;
+    for (std::size_t i = 0; i < n; ++i)
+      if (out[i].valid && !st[i].weak) profile_radii.push_back(st[i].radius);
+    const double face_small = profile_radii.empty() ? 0.0 : 0.7 * Median(profile_radii);
     for (int round = 0; round < (model ? kRounds : 1); ++round) {
 #pragma omp parallel for schedule(dynamic, 4)
       for (std::size_t i = 0; i < n; ++i) {
@@ -541,6 +585,41 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
           c = candidates[i].centre_vox;
           rad = candidates[i].radius_vox;
           fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg, &found);
+        }
+        if (!fitted && model && round == 0) {
+          // A sphere cut by the faces, its centre perhaps outside: starts beyond the face
+          // (FaceStarts). Neighbours whose centre the start's sphere holds are other candidates of
+          // this sphere, not neighbours. The start lies off the centre sideways by as much as along
+          // the normal, so these fits may travel kFaceReach R over kFaceShells shells (the default
+          // 0.5 R and 3 lost 7 of 33 such spheres on an independent 96^3 packing, 0.8 R and 5 lost
+          // 4). Of the fits that converge with the candidate's centre inside, the one with the
+          // smallest centre uncertainty is kept (a fit that walks onto a neighbour is its duplicate,
+          // removed below), except a small sphere mostly outside (under kFaceMinShare of it inside
+          // and under 0.7 of the median radius of the profile fits): the piece of a larger sphere in
+          // an edge reads as one (in a window cut from a larger packing two R ~ 5.5 fits beside
+          // R ~ 10 spheres, 8-16 % inside; true spheres in edges have as little inside). Before
+          // 2026-12-23 these spheres were lost: on independent 128^3 packings 24-36 of the 50-65
+          // spheres whose centre lies up to 0.3 R outside were found, partners of 0.09-0.13
+          // contacts per interior sphere; now 48-58 (docs/segmentation.md).
+          const double extent[3] = {double(v.nx()), double(v.ny()), double(v.nz())};
+          double best = std::numeric_limits<double>::infinity();
+          for (const auto& [start, start_r] : FaceStarts(candidates[i], extent)) {
+            std::vector<Neighbour> nb;
+            for (const Neighbour& q : nbs[i])
+              if ((q.centre - start).norm() >= start_r) nb.push_back(q);
+            Vec3 c2 = start;
+            double r2 = start_r, cs2 = 0.0, rsg2 = 0.0;
+            std::vector<FoundHole> found2;
+            if (!VoxelFit(v, smp, nb, balls, data_sigma, model, holes, o.model_markers, &c2, &r2, &cs2, &rsg2, &found2,
+                          kFaceReach, kFaceShells))
+              continue;
+            if ((c2 - candidates[i].centre_vox).norm() >= r2 ||
+                (InsideShare(c2, r2, extent) < kFaceMinShare && r2 < face_small) || !(cs2 < best))
+              continue;
+            best = cs2;
+            c = c2, rad = r2, cs = cs2, rsg = rsg2, found = std::move(found2);
+            fitted = true;
+          }
         }
         if (fitted) {
           r.centre_vox = c;

@@ -788,7 +788,8 @@ NeighbourBall::NeighbourBall(double r, double s) : reach_(4.0 * s + 0.5), t0_(-r
 template <typename T>
 bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
-              double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out) {
+              double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out,
+              double reach, int max_shells) {
   if (holes_out) holes_out->clear();
   constexpr std::size_t kSubset = 2500;
   constexpr int kSubsetIterations = 12, kFullIterations = 4, kMaskedIterations = 3;
@@ -833,7 +834,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   };
   // IRLS on the subset (least squares for two steps, then Tukey). A fit that leaves the shell's
   // reach (2 voxels from its origin) is, with modelled neighbours, followed with a shell collected
-  // about where it went, up to kMaxShells shells and 0.5 R (at least 2 voxels) from the start: a
+  // about where it went, up to max_shells shells and `reach` R (at least 2 voxels) from the start: a
   // profile fit from a handful of profiles (a sphere with 6-10 necks, a marker hole facing one of
   // them) can start 2-3 voxels off, and the profile fit, 2 voxels off, stood where this fit stopped.
   // The distance maximum of a small sphere with fat necks to larger ones, or of one cut by a face,
@@ -842,8 +843,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   // spheres cut by the faces; with 0.5 R none is off by more than 0.31 and 5 are lost. (A fit that
   // walks into a neighbour converges on it and is removed as its duplicate below the fit.)
   // Without the model the start is a profile fit from most of the sphere's directions.
-  constexpr int kMaxShells = 3;
-  const double max_total = std::max(2.0, 0.5 * *radius);
+  const double max_total = std::max(2.0, reach * *radius);
   for (int shell = 0;; ++shell) {
     vox = CollectShell(v, smp, nb, nb_balls, origin, r_shell, band, s_max, model, &zone_of, &zone_s);
     if (vox.size() < 200) return false;
@@ -861,7 +861,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
       if (moved < 1e-3 && it >= 3) break;
     }
     if (!drifted) break;
-    if (!model || shell + 1 >= kMaxShells) return false;
+    if (!model || shell + 1 >= max_shells) return false;
     origin += p.head<3>();
     r_shell = p(3);
     p.head<3>().setZero();
@@ -982,7 +982,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   for (const MarkerHole& h : holes)
     if (h.a >= MaxHoleHalfWidth(p(3)) || h.depth >= MaxHoleDepth(p(3)))
       return VoxelFit(v, smp, nb, balls, sigma, model, expected_holes, false, centre, radius, centre_sigma, radius_sigma,
-                      holes_out);
+                      holes_out, reach, max_shells);
   const double n_in = holes.empty() ? ne.n : je.n;
   const int k_all = 7 + 4 * static_cast<int>(holes.size());
   // Accepted moves: 1 voxel from a profile fit, 2 with modelled neighbours (starts from too few profiles).
@@ -1024,12 +1024,15 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
 
 template bool VoxelFit(const Volume<std::uint8_t>& v, const Sampler<std::uint8_t>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
-              double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out);
+              double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out,
+              double reach, int max_shells);
 template bool VoxelFit(const Volume<std::uint16_t>& v, const Sampler<std::uint16_t>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
-              double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out);
+              double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out,
+              double reach, int max_shells);
 template bool VoxelFit(const Volume<float>& v, const Sampler<float>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
-              double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out);
+              double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out,
+              double reach, int max_shells);
 
 }  // namespace tomosinter::refine_detail

@@ -75,10 +75,12 @@ struct FoundHole {
 // holes_out (may be null): the sphere's holes, up to expected_holes, strongest first: with masking
 // the matched-filter holes of the last anomaly search below -3.5 (hole_search.h; beside a neck zone
 // too: reported, though a box is not modelled there), with model_holes the fitted boxes.
+// reach, max_shells: with modelled neighbours the fit may end up to max(2, reach R) voxels from its
+// start (R: the start's radius), collecting a new shell up to max_shells times as it goes.
 template <typename T>
 bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes,
               Vec3* centre, double* radius, double* centre_sigma, double* radius_sigma,
-              std::vector<FoundHole>* holes_out = nullptr);
+              std::vector<FoundHole>* holes_out = nullptr, double reach = 0.5, int max_shells = 3);
 
 }  // namespace tomosinter::refine_detail

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include "packing_scene.h"
 #include "phantom/render.h"
 #include "scene.h"
 #include "test_volumes.h"
@@ -66,6 +67,51 @@ TEST(SegmentationBorder, CentreTwoVoxelsFromOneTwoOrThreeFaces) {
       }
       EXPECT_LT(best, 0.4) << faces << " faces, h " << h;
     }
+}
+
+TEST(SegmentationBorder, SpheresWithTheirCentreOutsideAreFound) {
+  // A window cut from a larger packing (the field of view inside the sample): spheres along the faces
+  // have their centre outside the volume. Their distance maximum lies inside, several voxels from
+  // the centre with a radius several voxels short, beyond the voxel fit's reach from it. Before the
+  // starts beyond the face (refine.cc, FaceStarts) 3 of the 19 whose centre lies up to 0.3 R
+  // outside were found here; now 16 (the rest sit in edges and corners). Spheres up to 0.5 R outside
+  // are fitted too (30 of 51 at 0.3-0.5 R), their centres extrapolated: median 0.2, worst 2.2 voxels
+  // off (flagged touches_border, as every sphere the faces cut). R ~ 10, necks a/R 0.2-0.5, blur 1,
+  // SNR 10.
+  testing::PackingSceneOptions po;
+  po.shape = {104, 104, 104};
+  po.seed = 3;
+  testing::LatticeScene scene = testing::MakePacking(po);
+  const double shift = 16.0;  // voxels cut from every low face (and as much from the high ones)
+  scene.render.shape = {72, 72, 72};
+  scene.render.origin_m = Vec3::Constant(shift * 1e-6);
+  const VolumeF32 v = phantom::RenderScan(scene.particles, scene.contacts, scene.markers, scene.render);
+  const auto res = SegmentScan(v, SegmentationOptions{});
+  int outside = 0, found = 0;
+  for (std::int64_t t = 0; t < scene.particles.size(); ++t) {
+    const Vec3 c = scene.particles.position_m[t] * 1e6 - Vec3::Constant(shift);  // voxel coordinates
+    const double r = scene.particles.radius_m[t] * 1e6;
+    const double beyond = std::max((-0.5 - c.array()).maxCoeff(), (c.array() - 71.5).maxCoeff());
+    if (!(beyond > 0.0 && beyond <= 0.3 * r)) continue;
+    ++outside;
+    double best = 1e9;
+    for (std::int64_t k = 0; k < res.scan.particles.size(); ++k)
+      best = std::min(best, (res.scan.particles.position_m[k] * 1e6 - Vec3::Constant(shift) - c).norm());
+    if (best < 0.5) ++found;
+  }
+  ASSERT_GE(outside, 10);
+  EXPECT_GE(found, 0.75 * outside) << found << " of " << outside;
+  // False particles: farther than half their radius from every sphere of the packing (a radius-3
+  // sliver in an edge, before and now; without the small-and-mostly-outside rule of the face starts
+  // two R ~ 5.5 fits of edge pieces beside R ~ 10 spheres were added).
+  int false_particles = 0;
+  for (std::int64_t k = 0; k < res.scan.particles.size(); ++k) {
+    double best = 1e9;
+    for (std::int64_t t = 0; t < scene.particles.size(); ++t)
+      best = std::min(best, (res.scan.particles.position_m[k] - scene.particles.position_m[t]).norm());
+    false_particles += best > 0.5 * res.scan.particles.radius_m[k];
+  }
+  EXPECT_LE(false_particles, 1);
 }
 
 }  // namespace

@@ -49,6 +49,9 @@ def main():
     checks = [
         ("every sphere inside found", r["found"] == r["inside"]),
         ("face-cut spheres found >= 95 %", r["cut_found"] >= 0.95 * r["cut"]),
+        # Spheres whose centre lies up to 0.3 R outside: 14 of 33 found before the starts beyond the
+        # face (refine.cc, FaceStarts), 29 now; the rest are corners with 10-25 % of the sphere inside.
+        ("spheres with their centre outside found >= 75 %", r["outside_found"] >= 0.75 * r["outside"]),
         ("at most 1 false particle", r["false"] <= 1),
         ("centre RMS <= 0.05 voxel", r["centre_rms"] <= 0.05),
         ("radius RMS <= 0.05 voxel", r["radius_rms"] <= 0.05),
@@ -59,12 +62,17 @@ def main():
     ]
     # PSF 1.5 at SNR 50: the neck zones' mismatch floor (voxel_fit.cc, kZoneMismatch). Without it the
     # zones took most of each shell at high SNR: centre RMS 0.097, radius RMS 0.067 and mean -0.040
-    # here; with it 0.057, 0.026 and -0.003 (60 of the 61 spheres inside found).
+    # here; with it 0.057, 0.026 and -0.003 (60 of the 61 spheres inside found: one of R 8 between
+    # fat lenses has no distance maximum of its own). Before the starts beyond the face (2026-12-23)
+    # 0.030 / 0.015 / +0.005 with 12 of the 33 spheres whose centre lies outside found; with them
+    # 27 found and 0.043 / 0.026 / +0.007: the sphere beside the unfound one moved from 0.03 to 0.26
+    # voxel off once its other neighbour, outside, was fitted.
     h = run(1.5, 50)
     checks += [
         ("PSF 1.5 SNR 50: spheres inside found >= 98 %", h["found"] >= 0.98 * h["inside"]),
         ("PSF 1.5 SNR 50: centre RMS <= 0.08 voxel", h["centre_rms"] <= 0.08),
         ("PSF 1.5 SNR 50: radius RMS <= 0.04 and |mean| <= 0.02 voxel", h["radius_rms"] <= 0.04 and abs(h["radius_mean"]) <= 0.02),
+        ("PSF 1.5 SNR 50: spheres with their centre outside found >= 75 %", h["outside_found"] >= 0.75 * h["outside"]),
     ]
     failed = [name for name, ok in checks if not ok]
     for name in failed:
