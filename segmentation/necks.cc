@@ -583,10 +583,45 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
     }
     // Connected when the evidence is strong (2 ln B >= 6: posterior odds >= 20 at equal priors).
     const bool connected = inside && cmp.evidence >= kStrongEvidence && cmp.neck_radius_vox > 0.0;
-    const bool neck = connected && pc.neck_radius_vox >= o.min_neck_radius_vox && link_min >= o.solid_fraction_min;
+    // The link stays solid along the axis, or, where the axis does not (a marker hole drilled on the
+    // contact takes the neck's middle and leaves a ring), along a line parallel to it within the
+    // neck: at radii 1, 1.5, ... voxels up to the neck's radius (the larger of the connected model's
+    // waist, which the hole's pore shrinks, and the spheres' intersection circle), 8 lines each. Only
+    // a second test: a line across a gap under ~1.4 sigma stays above half solid, so a neck also
+    // needs the strong evidence above. Before 2026-12-23 the axis alone: on an independent packing (holes in random directions)
+    // 3 necks of a = 2.4-2.6 voxels with 2 ln B = 41-74 and one of a = 3.2 were counted ambiguous.
+    auto link_solid = [&](double a_max) {
+      if (link_min >= o.solid_fraction_min) return true;
+      if (!(a_max >= 1.0)) return false;
+      const Vec3 e1 = n.unitOrthogonal(), e2 = n.cross(e1);
+      for (double r = 1.0; r <= a_max + 1e-9; r += 0.5) {
+        const double ta = std::sqrt(std::max(0.0, a.radius_vox * a.radius_vox - r * r)) - 2.0 * s;
+        const double tb = d - std::sqrt(std::max(0.0, b.radius_vox * b.radius_vox - r * r)) + 2.0 * s;
+        for (int k = 0; k < 8; ++k) {
+          const double phi = k * (kPi / 4.0);
+          const Vec3 off = r * (std::cos(phi) * e1 + std::sin(phi) * e2);
+          double lo = 1.0;
+          bool in = true;
+          for (double t = std::max(0.0, ta); t <= std::min(d, tb) + 1e-9 && lo >= o.solid_fraction_min; t += 0.25) {
+            const Vec3 q = a.centre_vox + t * n + off;
+            if (!sampler.Inside(q)) {
+              in = false;
+              break;
+            }
+            lo = std::min(lo, sampler.At(q));
+          }
+          if (in && lo >= o.solid_fraction_min) return true;
+        }
+      }
+      return false;
+    };
+    const double r_eff = a.radius_vox * b.radius_vox / (a.radius_vox + b.radius_vox);
+    const double r_lens = std::sqrt(2.0 * r_eff * std::max(0.0, pc.overlap_vox));
+    const bool neck = connected && pc.neck_radius_vox >= o.min_neck_radius_vox &&
+                      link_solid(std::max(pc.neck_radius_vox, r_lens));
     if (neck) {
       pc.flags = kContactNeck;
-    } else if (!inside && pc.overlap_vox >= o.ambiguous_gap_vox && link_min >= o.solid_fraction_min) {
+    } else if (!inside && pc.overlap_vox >= o.ambiguous_gap_vox && link_solid(r_lens)) {
       pc.flags = kContactNone;  // neck not measurable (volume border) but the spheres clearly overlap
     } else if (connected || (inside ? cmp.gap_vox < o.ambiguous_gap_vox || cmp.evidence > 0.0
                                     : gap < o.ambiguous_gap_vox)) {

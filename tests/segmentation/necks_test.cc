@@ -247,5 +247,53 @@ TEST(SegmentationNecks, HoleOpeningBesideTheNeckIsMasked) {
   EXPECT_LT(std::sqrt(se / n), 0.3);
 }
 
+TEST(SegmentationNecks, HoleDrilledOnTheLinkLeavesANeck) {
+  // A marker hole 3-3.5 voxels wide drilled 5 voxels deep into sphere 0 along the link (0-3 degrees
+  // off it), cut from the union (the independent phantom's holes): it takes the middle of a neck of
+  // a = 3.5 and leaves a ring, so the link's axis runs through pore while the neck's plane holds
+  // solid. Before, the axis alone was tested and such necks (2 ln B of 40-75 on an independent
+  // packing) were counted ambiguous, not in Z. Blur 1, noise-free and SNR 50. (At SNR 10 the
+  // evidence of such a neck is itself unstable, see docs/segmentation.md.) phantom/'s holes leave the
+  // partner's solid, so the fraction is carved here before the imaging.
+  const Shape3 shape = kPairShape;
+  const GreyLevels levels = kRenderedLevels;
+  const double sigma = kRenderedSigma;
+  const double a = 3.5, r = 11.0, depth = 5.0;
+  for (const double half_width : {1.5, 1.75})
+  for (const double phi_deg : {0.0, 3.0})
+    for (const bool noisy : {false, true}) {
+      const double phi = phi_deg * kPi / 180.0;
+      const Vec3 dir(std::cos(phi), std::sin(phi), 0.0);
+      const Triangle t = MakeNeckedPair(Vec3(19.6, 20.2, 19.7), a);
+      testing::LatticeScene scene = testing::MakeLattice(shape, 1, 1, 1, 5.0, 0.0, 0.0, 1.0, 1.0, 0, 3);
+      phantom::RenderOptions ro = scene.render;
+      ro.apply_imaging = false;
+      VolumeF32 v = phantom::RenderScan(t.particles, t.contacts, MarkerSet{}, ro);
+      // The hole's cylinder, [r - depth, r] along dir from sphere 0's centre, 4^3 samples a voxel.
+      const Vec3 c0 = t.spheres[0].centre_vox;
+      for (std::int64_t z = 0; z < v.nz(); ++z)
+        for (std::int64_t y = 0; y < v.ny(); ++y)
+          for (std::int64_t x = 0; x < v.nx(); ++x) {
+            if ((Vec3(x, y, z) - (c0 + (r - 0.5 * depth) * dir)).norm() > 0.5 * depth + half_width + 1.0) continue;
+            int in = 0;
+            for (int k = 0; k < 64; ++k) {
+              const Vec3 q = Vec3(x + (k % 4 - 1.5) / 4.0, y + (k / 4 % 4 - 1.5) / 4.0, z + (k / 16 - 1.5) / 4.0) - c0;
+              const double along = q.dot(dir);
+              in += along >= r - depth && along <= r && (q - along * dir).norm() <= half_width;
+            }
+            v(x, y, z) = std::max(0.0f, v(x, y, z) - in / 64.0f);
+          }
+      phantom::ImagingOptions im = scene.render.imaging;
+      if (!noisy) im.noise = phantom::NoiseKind::kNone;
+      im.snr = 50.0;
+      phantom::ApplyImaging(im, v);
+      const auto pcs = MeasureContacts(v, t.spheres, levels, sigma, ContactOptions{});
+      ASSERT_EQ(pcs.size(), 1u);
+      EXPECT_LT(pcs[0].link_min_fraction, 0.5) << "the hole does not cut the link: no test";
+      EXPECT_TRUE(pcs[0].flags & kContactNeck) << half_width << " " << phi_deg << " " << noisy << " flags " << pcs[0].flags
+                                               << " 2 ln B " << pcs[0].evidence;
+    }
+}
+
 }  // namespace
 }  // namespace tomosinter
