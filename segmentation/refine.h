@@ -70,9 +70,12 @@ struct RefineStats {
   std::int64_t profiles_cast = 0;
   std::int64_t profiles_used = 0;
   std::int64_t rejected = 0;     // candidates without an acceptable sphere
+  std::int64_t from_unexplained_solid = 0;  // spheres found from solid no candidate's sphere explains (appended)
   bool stopped = false;          // the progress callback asked to stop (results of the last pass)
 };
 
+// One result per candidate, in order, then one per sphere found in solid that no candidate's sphere
+// explains (stats->from_unexplained_solid of them valid; with modelled neighbours only).
 template <typename T>
 std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<Candidate>& candidates,
                                          const GreyLevels& levels, const RefineOptions& options,

@@ -23,7 +23,8 @@ namespace tomosinter {
 std::string SegmentationSummary::BriefReport() const {
   std::ostringstream os;
   os << "segmentation: " << termination << ", " << num_voxels << " voxels, " << num_particles << " particles ("
-     << num_candidates << " candidates, " << num_rejected << " rejected, " << num_poor_fit << " poor fit, "
+     << num_candidates << " candidates, " << num_rejected << " rejected, "
+     << (num_from_solid > 0 ? std::to_string(num_from_solid) + " from unexplained solid, " : "") << num_poor_fit << " poor fit, "
      << num_touching_border << " at the border), " << num_contacts << " necks, " << num_ambiguous
      << " ambiguous pairs, " << num_markers << " marker holes\n";
   os << "grey levels: pore " << grey.pore << ", solid " << grey.solid << " (histogram " << grey_histogram.method
@@ -369,6 +370,7 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
   sum.edge_sigma_vox = rs.edge_sigma_vox;
   sum.edge_sigma_estimated = rs.edge_sigma_estimated;
   sum.num_rejected = rs.rejected;
+  sum.num_from_solid = rs.from_unexplained_solid;
   std::vector<SphereVox> spheres;
   std::vector<const RefinedSphere*> kept;
   for (const auto& r : refined) {

@@ -65,11 +65,14 @@ def main():
     # here; with it 0.057, 0.026 and -0.003 (60 of the 61 spheres inside found: one of R 8 between
     # fat lenses has no distance maximum of its own). Before the starts beyond the face (2026-12-23)
     # 0.030 / 0.015 / +0.005 with 12 of the 33 spheres whose centre lies outside found; with them
-    # 27 found and 0.043 / 0.026 / +0.007: the sphere beside the unfound one moved from 0.03 to 0.26
-    # voxel off once its other neighbour, outside, was fitted.
+    # 27 found and 0.043 / 0.026 / +0.007 (the sphere beside the unfound one moved from 0.03 to 0.26
+    # voxel off once its other neighbour, outside, was fitted); with the unfound one found from the
+    # unexplained solid, 61 of 61 and 0.028 / 0.014 / +0.005.
     h = run(1.5, 50)
     checks += [
-        ("PSF 1.5 SNR 50: spheres inside found >= 98 %", h["found"] >= 0.98 * h["inside"]),
+        # One R 8 sphere between five fat lenses has no distance maximum; it is found in the solid
+        # no fitted sphere explains (refine.cc, UnexplainedSolidStarts): 60 of 61 before.
+        ("PSF 1.5 SNR 50: every sphere inside found", h["found"] == h["inside"]),
         ("PSF 1.5 SNR 50: centre RMS <= 0.08 voxel", h["centre_rms"] <= 0.08),
         ("PSF 1.5 SNR 50: radius RMS <= 0.04 and |mean| <= 0.02 voxel", h["radius_rms"] <= 0.04 and abs(h["radius_mean"]) <= 0.02),
         ("PSF 1.5 SNR 50: spheres with their centre outside found >= 75 %", h["outside_found"] >= 0.75 * h["outside"]),

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "segmentation/candidates.h"
+#include "segmentation/segment.h"
 #include "segmentation/voxel_fit.h"
 #include "test_volumes.h"
 
@@ -200,6 +201,33 @@ TEST(SegmentationRefine, CandidateInsideASphereIsNoSecondParticle) {
       }
       EXPECT_EQ(valid, 1) << "offset " << off << " SNR " << snr;
     }
+  }
+}
+
+TEST(SegmentationRefine, SphereWithoutADistanceMaximumIsFoundInUnexplainedSolid) {
+  // A sphere of R 8.2 joined to five larger neighbours by plain lenses of a = 3.7-4.9 (a/R
+  // 0.45-0.6; the geometry of the independent phantom's 96^3 render, seed 1, where it was the one
+  // sphere missed): the distance transform has no maximum of its own there, so no candidate. The
+  // solid no fitted sphere explains gives it a start (refine.cc, UnexplainedSolidStarts); before, the
+  // scan had five particles. Blur 1.5, noise-free and SNR 10.
+  const Vec3 o(30.0, 46.0, 10.0);
+  const std::vector<TestSphere> spheres{{Vec3(58.72, 82.23, 34.15) - o, 8.16}, {Vec3(52.28, 76.17, 51.37) - o, 13.69},
+                                        {Vec3(43.61, 83.40, 32.29) - o, 8.80}, {Vec3(53.90, 66.06, 28.37) - o, 11.99},
+                                        {Vec3(60.56, 97.63, 27.00) - o, 10.74}, {Vec3(69.31, 72.81, 41.28) - o, 9.34}};
+  for (double noise : {0.0, 10.0}) {
+    const VolumeF32 v = RenderSpheres({60, 70, 64}, spheres, 1.5, noise, 100, 200, 3);
+    const auto res = SegmentScan(v, SegmentationOptions{});
+    EXPECT_EQ(res.summary.num_from_solid, 1) << "noise " << noise;
+    ASSERT_EQ(res.scan.particles.size(), 6) << "noise " << noise;
+    double best = 1e9, r_best = 0.0;
+    for (std::int64_t k = 0; k < 6; ++k) {
+      const double e = (res.scan.particles.position_m[k] - spheres[0].centre_vox).norm();
+      if (e < best) best = e, r_best = res.scan.particles.radius_m[k];
+    }
+    // Five fat lenses leave little of its shell: noise-free 0.12 voxel off, at SNR 10 0.34 off and
+    // 0.21 small (its neighbours within 0.1).
+    EXPECT_LT(best, noise > 0 ? 0.5 : 0.15) << "noise " << noise;
+    EXPECT_NEAR(r_best, spheres[0].radius_vox, noise > 0 ? 0.3 : 0.1) << "noise " << noise;
   }
 }
 
