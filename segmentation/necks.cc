@@ -275,6 +275,109 @@ template double EstimateDataSigma(const Volume<std::uint8_t>&, const std::vector
 template double EstimateDataSigma(const Volume<std::uint16_t>&, const std::vector<SphereVox>&, const GreyLevels&, double);
 template double EstimateDataSigma(const Volume<float>&, const std::vector<SphereVox>&, const GreyLevels&, double);
 
+void SmoothLocalLevels(std::vector<SphereVox>* spheres, const GreyLevels& levels, const Shape3& shape) {
+  constexpr std::size_t kMinSpheres = 30;
+  constexpr double kTrendF = 8.0;
+  std::vector<std::size_t> idx;
+  for (std::size_t i = 0; i < spheres->size(); ++i)
+    if (std::isfinite((*spheres)[i].pore_grey) && std::isfinite((*spheres)[i].solid_grey)) idx.push_back(i);
+  auto clear = [&] {
+    for (auto& s : *spheres) s.pore_grey = s.solid_grey = std::numeric_limits<double>::quiet_NaN();
+  };
+  if (idx.size() < kMinSpheres) return clear();
+  // Quadratic basis in coordinates scaled to [-1, 1] over the volume.
+  auto basis = [&](const Vec3& c) {
+    const double x = 2.0 * c.x() / std::max<std::int64_t>(1, shape.nx) - 1.0,
+                 y = 2.0 * c.y() / std::max<std::int64_t>(1, shape.ny) - 1.0,
+                 z = 2.0 * c.z() / std::max<std::int64_t>(1, shape.nz) - 1.0;
+    Eigen::Matrix<double, 10, 1> b;
+    b << 1.0, x, y, z, x * x, y * y, z * z, x * y, y * z, z * x;
+    return b;
+  };
+  // Fits values v (one per idx) with the robust refit; returns the trend at every sphere and, in
+  // *f_stat, the F statistic of the quadratic against a constant over the spheres kept.
+  auto trend = [&](const std::vector<double>& val, double* f_stat) {
+    std::vector<char> use(idx.size(), 1);
+    Eigen::Matrix<double, 10, 1> coef = Eigen::Matrix<double, 10, 1>::Zero();
+    for (int pass = 0; pass < 2; ++pass) {
+      Eigen::Matrix<double, 10, 10> ata = Eigen::Matrix<double, 10, 10>::Zero();
+      Eigen::Matrix<double, 10, 1> atb = Eigen::Matrix<double, 10, 1>::Zero();
+      for (std::size_t k = 0; k < idx.size(); ++k) {
+        if (!use[k]) continue;
+        const auto b = basis((*spheres)[idx[k]].centre_vox);
+        ata += b * b.transpose();
+        atb += b * val[k];
+      }
+      // A little ridge keeps terms the spheres' spread does not constrain (a flat layer) at zero.
+      ata.diagonal().tail<9>().array() += 1e-6 * ata(0, 0);
+      coef = ata.ldlt().solve(atb);
+      if (pass == 1) {
+        double rss1 = 0.0, rss0 = 0.0, mean = 0.0;
+        std::size_t m = 0;
+        for (std::size_t k = 0; k < idx.size(); ++k)
+          if (use[k]) mean += val[k], ++m;
+        mean /= static_cast<double>(std::max<std::size_t>(1, m));
+        for (std::size_t k = 0; k < idx.size(); ++k) {
+          if (!use[k]) continue;
+          rss1 += std::pow(val[k] - basis((*spheres)[idx[k]].centre_vox).dot(coef), 2);
+          rss0 += std::pow(val[k] - mean, 2);
+        }
+        *f_stat = m > 20 && rss1 > 0 ? ((rss0 - rss1) / 9.0) / (rss1 / static_cast<double>(m - 10)) : 0.0;
+        break;
+      }
+      std::vector<double> res(idx.size());
+      for (std::size_t k = 0; k < idx.size(); ++k) res[k] = std::abs(val[k] - basis((*spheres)[idx[k]].centre_vox).dot(coef));
+      const double cut = 3.0 * 1.4826 * Median(res);
+      for (std::size_t k = 0; k < idx.size(); ++k) use[k] = res[k] <= cut;
+    }
+    std::vector<double> out(spheres->size());
+    for (std::size_t i = 0; i < spheres->size(); ++i) out[i] = basis((*spheres)[i].centre_vox).dot(coef);
+    return out;
+  };
+  std::vector<double> pore(idx.size()), contrast(idx.size());
+  for (std::size_t k = 0; k < idx.size(); ++k) {
+    const SphereVox& s = (*spheres)[idx[k]];
+    pore[k] = s.pore_grey;
+    contrast[k] = s.solid_grey - s.pore_grey;
+  }
+  double f_pore = 0.0, f_contrast = 0.0;
+  const std::vector<double> pore_t = trend(pore, &f_pore), contrast_t = trend(contrast, &f_contrast);
+  // A trend only where the data demand one: F >= kTrendF. Scans without cupping read F = 0.4-4
+  // (above the pure-noise ~1: the levels of spheres cut by the faces differ a little), 10 % cupping
+  // 160 (the contrast). Fitted on every scan, the quadratic's noise cost the bundled sample (96
+  // spheres a scan, no cupping) a neck and our 63 cases 5.
+  if (std::max(f_pore, f_contrast) < kTrendF) return clear();
+  double pore_mean = 0.0, contrast_mean = 0.0;
+  for (std::size_t k = 0; k < idx.size(); ++k) pore_mean += pore_t[idx[k]], contrast_mean += contrast_t[idx[k]];
+  pore_mean /= static_cast<double>(idx.size());
+  contrast_mean /= static_cast<double>(idx.size());
+  const double c_scan = levels.solid - levels.pore;
+  if (!(contrast_mean / c_scan > 0.3)) return clear();
+  for (std::size_t i = 0; i < spheres->size(); ++i) {
+    SphereVox& s = (*spheres)[i];
+    s.pore_grey = levels.pore + (pore_t[i] - pore_mean);
+    s.solid_grey = s.pore_grey + c_scan * contrast_t[i] / contrast_mean;
+  }
+}
+
+namespace {
+
+// The scan's sampler with a pair's own levels: fraction' = gain fraction + shift.
+template <typename T>
+class PairSampler {
+ public:
+  PairSampler(const Sampler<T>& s, double gain, double shift) : s_(s), gain_(gain), shift_(shift) {}
+  bool Inside(const Vec3& p) const { return s_.Inside(p); }
+  double At(const Vec3& p) const { return gain_ * s_.At(p) + shift_; }
+  double Voxel(std::int64_t x, std::int64_t y, std::int64_t z) const { return gain_ * s_.Voxel(x, y, z) + shift_; }
+
+ private:
+  const Sampler<T>& s_;
+  double gain_, shift_;
+};
+
+}  // namespace
+
 template <typename T>
 std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<SphereVox>& spheres,
                                          const GreyLevels& levels, double sigma, const ContactOptions& o) {
@@ -310,7 +413,7 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
         }
   }
   std::sort(pairs.begin(), pairs.end());
-  const Sampler<T> sampler(v, levels, false);
+  const Sampler<T> global(v, levels, false);
   std::vector<PairContact> measured(pairs.size());
   // In-disc mass tables, one per (quantised) disc radius, built on first use per thread.
   constexpr double kTableStep = 0.05;
@@ -329,7 +432,7 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
   // render of the bundled sample confirmed necks of a = 0.7-0.8 voxel across gaps of 0.07-1 voxel).
   noise.solid = std::max(noise.solid, kModelAccuracy);
   noise.pore = std::max(noise.pore, kModelAccuracy);
-  const double noise_s2 = noise.solid * noise.solid, noise_p2 = noise.pore * noise.pore;
+  const double noise_s2_scan = noise.solid * noise.solid, noise_p2_scan = noise.pore * noise.pore;
   const EdgeTable edge(s);
 #pragma omp parallel
   {
@@ -348,6 +451,23 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
     PairContact pc;
     pc.i = i;
     pc.j = j;
+    // The pair's own grey levels: the mean of the two spheres' local levels (their voxel fits), so
+    // that a contrast varying across the scan (beam hardening: cupping) does not read as missing or
+    // extra neck solid. Before 2026-12-23 the scan's levels: with the contrast 10 % lower on the
+    // axis (independent phantom, --cupping 0.1) 42 necks of a >= 1.5 were ambiguous, Z_in 5.27 for
+    // 6.30. The scan's levels where a sphere has none (not voxel-fitted) or the local contrast is
+    // implausible (under 0.3 of the scan's or of the other sign).
+    double gain = 1.0, shift = 0.0;
+    {
+      const double c_scan = levels.solid - levels.pore;
+      const double pore_l = 0.5 * (a.pore_grey + b.pore_grey), c_l = 0.5 * (a.solid_grey + b.solid_grey) - pore_l;
+      if (std::isfinite(pore_l) && std::isfinite(c_l) && c_l / c_scan > 0.3) {
+        gain = c_scan / c_l;
+        shift = (levels.pore - pore_l) / c_l;
+      }
+    }
+    const PairSampler<T> sampler(global, gain, shift);
+    const double noise_s2 = noise_s2_scan * gain * gain, noise_p2 = noise_p2_scan * gain * gain;
     const Vec3 axis = b.centre_vox - a.centre_vox;
     const double d = axis.norm();
     const Vec3 n = axis / d;

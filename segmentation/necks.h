@@ -24,6 +24,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "core/types.h"
@@ -39,6 +40,9 @@ struct SphereVox {
   double radius_vox = 0.0;
   double centre_sigma_vox = 0.0;  // 1-sigma fit uncertainties (0 = unknown: true spheres, tests)
   double radius_sigma_vox = 0.0;
+  // Local grey levels of pore and solid about the sphere (its voxel fit; NaN: the scan's levels).
+  double pore_grey = std::numeric_limits<double>::quiet_NaN();
+  double solid_grey = std::numeric_limits<double>::quiet_NaN();
 };
 
 struct PairContact {
@@ -69,6 +73,13 @@ double EstimateDataSigma(const Volume<T>& v, const std::vector<SphereVox>& spher
                          double fallback);
 
 // `sigma_vox`: the data edge blur (EstimateDataSigma).
+// Replaces the spheres' local levels (their voxel fits) by a smooth trend across the scan: a
+// quadratic in the position fitted to them (robust: one refit without residuals beyond 3 robust
+// sigmas), anchored to the scan's levels (the trend's mean is `levels`). Beam hardening (cupping)
+// is such a trend; the per-sphere levels themselves carry the fits' model errors (at PSF 1.5 they
+// read necks 0.2 voxel wide). Fewer than 30 spheres with levels: all set to NaN (the scan's levels).
+void SmoothLocalLevels(std::vector<SphereVox>* spheres, const GreyLevels& levels, const Shape3& shape);
+
 template <typename T>
 std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<SphereVox>& spheres,
                                          const GreyLevels& levels, double sigma_vox,

@@ -740,16 +740,17 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
         if (!out[i].valid || !redo[i]) continue;
         RefinedSphere& r = out[i];
         Vec3 c = r.centre_vox;
-        double rad = r.radius_vox, cs = 0.0, rsg = 0.0;
+        double rad = r.radius_vox, cs = 0.0, rsg = 0.0, pore_f = 0.0, solid_f = 1.0;
         std::vector<FoundHole> found;
-        bool fitted =
-            VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg, &found);
+        bool fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg,
+                               &found, 0.5, 3, &pore_f, &solid_f);
         if (!fitted && model && round == 0) {
           // The profile fit, from few or one-sided profiles, can be further off than the voxel fit
           // follows (SNR 5, 6-10 necks): a second start from the distance maximum.
           c = cand[i].centre_vox;
           rad = cand[i].radius_vox;
-          fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg, &found);
+          fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg, &found,
+                            0.5, 3, &pore_f, &solid_f);
         }
         if (!fitted && model && round == 0) {
           // A sphere cut by the faces, its centre perhaps outside: starts beyond the face
@@ -773,16 +774,16 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
             for (const Neighbour& q : nbs[i])
               if ((q.centre - start).norm() >= start_r) nb.push_back(q);
             Vec3 c2 = start;
-            double r2 = start_r, cs2 = 0.0, rsg2 = 0.0;
+            double r2 = start_r, cs2 = 0.0, rsg2 = 0.0, pore2 = 0.0, solid2 = 1.0;
             std::vector<FoundHole> found2;
             if (!VoxelFit(v, smp, nb, balls, data_sigma, model, holes, o.model_markers, &c2, &r2, &cs2, &rsg2, &found2,
-                          kFaceReach, kFaceShells))
+                          kFaceReach, kFaceShells, &pore2, &solid2))
               continue;
             if ((c2 - cand[i].centre_vox).norm() >= r2 ||
                 (InsideShare(c2, r2, extent) < kFaceMinShare && r2 < face_small) || !(cs2 < best))
               continue;
             best = cs2;
-            c = c2, rad = r2, cs = cs2, rsg = rsg2, found = std::move(found2);
+            c = c2, rad = r2, cs = cs2, rsg = rsg2, found = std::move(found2), pore_f = pore2, solid_f = solid2;
             fitted = true;
           }
         }
@@ -793,6 +794,8 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
           r.radius_sigma_vox = rsg;
           r.holes.clear();
           for (const FoundHole& h : found) r.holes.push_back({h.dir, h.a, h.depth, h.z});
+          r.pore_grey = levels.pore + pore_f * (levels.solid - levels.pore);
+          r.solid_grey = levels.pore + solid_f * (levels.solid - levels.pore);
           ok[i] = 1;
         }
       }

@@ -10,6 +10,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "core/log.h"
@@ -62,6 +63,9 @@ struct RefinedSphere {
   int num_directions = 0;        // profiles cast
   std::uint32_t flags = 0;       // ParticleFlag bits (border, poor fit)
   std::vector<DetectedHole> holes;  // its marker holes, strongest first (empty: none sought or found)
+  // Local grey levels of pore and solid about the sphere from its voxel fit (NaN: none fitted).
+  double pore_grey = std::numeric_limits<double>::quiet_NaN();
+  double solid_grey = std::numeric_limits<double>::quiet_NaN();
 };
 
 struct RefineStats {

@@ -375,7 +375,7 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
   std::vector<const RefinedSphere*> kept;
   for (const auto& r : refined) {
     if (!r.valid) continue;
-    spheres.push_back({r.centre_vox, r.radius_vox, r.centre_sigma_vox, r.radius_sigma_vox});
+    spheres.push_back({r.centre_vox, r.radius_vox, r.centre_sigma_vox, r.radius_sigma_vox, r.pore_grey, r.solid_grey});
     kept.push_back(&r);
   }
   if (progress && !progress({"segment", 0.7, "spheres refined"})) return stop("refinement");
@@ -397,6 +397,7 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
                                 ? std::sqrt(o.refine.psf_sigma_vox * o.refine.psf_sigma_vox + 1.0 / 12.0)
                                 : EstimateDataSigma(v, spheres, sum.grey, std::sqrt(std::max(0.04, rs.edge_sigma_vox * rs.edge_sigma_vox - 1.0 / 6.0)));
   sum.data_sigma_vox = data_sigma;
+  SmoothLocalLevels(&spheres, sum.grey, v.shape());
   const auto contacts = MeasureContacts(v, spheres, sum.grey, data_sigma, o.contacts);
   t0.Stop(sum, "contacts");
 

@@ -789,7 +789,7 @@ template <typename T>
 bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
               double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out,
-              double reach, int max_shells) {
+              double reach, int max_shells, double* pore_out, double* solid_out) {
   if (holes_out) holes_out->clear();
   constexpr std::size_t kSubset = 2500;
   constexpr int kSubsetIterations = 12, kFullIterations = 4, kMaskedIterations = 3;
@@ -982,7 +982,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   for (const MarkerHole& h : holes)
     if (h.a >= MaxHoleHalfWidth(p(3)) || h.depth >= MaxHoleDepth(p(3)))
       return VoxelFit(v, smp, nb, balls, sigma, model, expected_holes, false, centre, radius, centre_sigma, radius_sigma,
-                      holes_out, reach, max_shells);
+                      holes_out, reach, max_shells, pore_out, solid_out);
   const double n_in = holes.empty() ? ne.n : je.n;
   const int k_all = 7 + 4 * static_cast<int>(holes.size());
   // Accepted moves: 1 voxel from a profile fit, 2 with modelled neighbours (starts from too few profiles).
@@ -1010,6 +1010,8 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   *radius = p(3);
   *centre_sigma = std::sqrt(std::max(0.0, (cov(0, 0) + cov(1, 1) + cov(2, 2)) / 3.0));
   *radius_sigma = std::sqrt(std::max(0.0, cov(3, 3)));
+  if (pore_out) *pore_out = p(4);
+  if (solid_out) *solid_out = p(4) + p(5);
   if (holes_out) {
     if (holes.empty()) {
       *holes_out = std::move(reported);
@@ -1025,14 +1027,14 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
 template bool VoxelFit(const Volume<std::uint8_t>& v, const Sampler<std::uint8_t>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
               double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out,
-              double reach, int max_shells);
+              double reach, int max_shells, double* pore_out, double* solid_out);
 template bool VoxelFit(const Volume<std::uint16_t>& v, const Sampler<std::uint16_t>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
               double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out,
-              double reach, int max_shells);
+              double reach, int max_shells, double* pore_out, double* solid_out);
 template bool VoxelFit(const Volume<float>& v, const Sampler<float>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
               double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out,
-              double reach, int max_shells);
+              double reach, int max_shells, double* pore_out, double* solid_out);
 
 }  // namespace tomosinter::refine_detail

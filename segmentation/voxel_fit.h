@@ -77,10 +77,13 @@ struct FoundHole {
 // too: reported, though a box is not modelled there), with model_holes the fitted boxes.
 // reach, max_shells: with modelled neighbours the fit may end up to max(2, reach R) voxels from its
 // start (R: the start's radius), collecting a new shell up to max_shells times as it goes.
+// pore_out, solid_out (may be null): the fitted local levels A and A + B as solid fractions of the
+// sampler's levels (the model is A + B (ball + neighbours - holes)).
 template <typename T>
 bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes,
               Vec3* centre, double* radius, double* centre_sigma, double* radius_sigma,
-              std::vector<FoundHole>* holes_out = nullptr, double reach = 0.5, int max_shells = 3);
+              std::vector<FoundHole>* holes_out = nullptr, double reach = 0.5, int max_shells = 3,
+              double* pore_out = nullptr, double* solid_out = nullptr);
 
 }  // namespace tomosinter::refine_detail
