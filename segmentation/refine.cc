@@ -449,8 +449,9 @@ double InsideShare(const Vec3& c, double r, const double extent[3]) {
 // fat lenses to larger ones has no maximum of its own (its distance ridge rises into a neighbour),
 // so no candidate. 2x2x2 blocks that read >= 0.75 solid with their centre more than kUnexplainedMargin
 // outside every sphere (the states `st`) are grouped into 26-connected components; a component of
-// at least the volume of a ball of radius 4 that keeps off the volume's faces gives a start at its
-// centroid with the radius of a ball of its volume, enlarged by the margin. The blocks are scanned in
+// at least the volume of a ball of radius kMinBallRadius that keeps off the volume's faces, and no
+// larger than 1.5x the largest sphere, gives a start at its centroid with the radius of a ball of
+// its volume, enlarged by the margin. The blocks are scanned in
 // slabs of 16 block layers (spheres rasterised per slab: memory ~ nx ny / 4 bytes a slab and thread).
 // Fillets of big necks reach up to 0.3 a beyond the spheres and stay under the size cut.
 struct SolidStart {
@@ -550,11 +551,17 @@ std::vector<SolidStart> UnexplainedSolidStarts(const Volume<T>& v, const Sampler
     if (bx == 0 || by == 0 || bz == 0 || bx == bnx - 1 || by == bny - 1 || bz == bnz - 1) at_face[it->second] = 1;
   }
   const double min_blocks = 4.0 / 3.0 * kPi * std::pow(kMinBallRadius, 3) / 8.0;
+  double r_max = 0.0;
+  for (const State& s : st)
+    if (s.valid) r_max = std::max(r_max, s.radius);
   for (std::size_t k = 0; k < comps.size(); ++k) {
     SolidStart& c = comps[k];
     if (at_face[k] || static_cast<double>(c.blocks.size()) < min_blocks) continue;
     c.centre /= static_cast<double>(c.blocks.size());
     c.radius = std::cbrt(3.0 * 8.0 * static_cast<double>(c.blocks.size()) / (4.0 * kPi)) + kUnexplainedMargin;
+    // Solid larger than 1.5x the largest sphere is no missed sphere (a sample holder, a sintered
+    // mass): not fitted.
+    if (c.radius > 1.5 * r_max) continue;
     starts.push_back(std::move(c));
   }
   return starts;

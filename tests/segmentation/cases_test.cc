@@ -47,6 +47,24 @@ TEST(SegmentationCases, AllSolidWithManualLevels) {
   EXPECT_NEAR(pore.scan.density_voxels, 0.0, 1e-9);
 }
 
+TEST(SegmentationCases, SolidAboveTheLargestRadiusStaysDropped) {
+  // A solid body above candidates.max_radius_vox (a holder, an all-solid region) has its distance
+  // maximum dropped with a warning; the search for spheres in unexplained solid (refine.cc) must
+  // not fit it after all: it skips solid larger than 1.5x the largest sphere.
+  std::vector<testing::TestSphere> spheres{{Vec3(40.2, 40.1, 39.8), 24.0}};
+  for (int k = 0; k < 4; ++k) spheres.push_back({Vec3(10.3 + 60.0 * (k % 2), 10.2 + 60.0 * (k / 2), 70.1), 7.0});
+  const VolumeF32 v = RenderSpheres({82, 82, 82}, spheres, 1.0, 10.0);
+  SegmentationOptions o;
+  o.candidates.max_radius_vox = 16.0;
+  const auto res = SegmentScan(v, o);
+  EXPECT_EQ(res.summary.num_from_solid, 0);
+  ASSERT_EQ(res.scan.particles.size(), 4);
+  for (std::int64_t k = 0; k < 4; ++k) EXPECT_NEAR(res.scan.particles.radius_m[k], 7.0, 0.2);
+  bool warned = false;
+  for (const auto& w : res.summary.warnings) warned = warned || w.find("max_radius_vox") != std::string::npos;
+  EXPECT_TRUE(warned);
+}
+
 TEST(SegmentationCases, OneSphereInMetres) {
   const Vec3 c(20.3, 21.7, 19.6);
   VolumeF32 v = RenderSpheres({40, 40, 40}, {{c, 9.0}}, 1.0, 5.0);
