@@ -1,6 +1,7 @@
 #include "segmentation/refine.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <numeric>
@@ -461,14 +462,21 @@ struct SolidStart {
 };
 
 template <typename T>
-std::vector<SolidStart> UnexplainedSolidStarts(const Volume<T>& v, const Sampler<T>& smp, const std::vector<State>& st) {
-  constexpr double kUnexplainedMargin = 1.0, kSolid = 0.75, kMinBallRadius = 3.0;
+std::vector<SolidStart> UnexplainedSolidStarts(const Volume<T>& v, const Sampler<T>& smp, const std::vector<State>& st,
+                                              bool* gave_up) {
+  constexpr double kUnexplainedMargin = 1.0, kSolid = 0.75, kMinBallRadius = 3.0, kMaxShare = 0.02;
   constexpr std::int64_t kSlab = 16;
   const std::int64_t bnx = v.nx() / 2, bny = v.ny() / 2, bnz = v.nz() / 2;
   std::vector<SolidStart> starts;
   if (bnx < 3 || bny < 3 || bnz < 3) return starts;
   const std::int64_t nslabs = (bnz + kSlab - 1) / kSlab;
   std::vector<std::vector<std::int64_t>> found(nslabs);
+  // Memory bound: where more than kMaxShare of the blocks are unexplained solid (a powder that is not
+  // spherical, a failed segmentation) the search is given up: its lists would take up to 16 bytes a
+  // block (8 GB at 2048^3), and so much solid is no handful of missed spheres. Sphere packings read
+  // 0.2-0.5 % (independent renders, 96^3 and 128^3), an irregular network 3.8 %.
+  const std::int64_t max_blocks = static_cast<std::int64_t>(kMaxShare * static_cast<double>(bnx * bny * bnz));
+  std::atomic<std::int64_t> count{0};
 #pragma omp parallel
   {
     std::vector<std::uint8_t> mask;
@@ -509,10 +517,15 @@ std::vector<SolidStart> UnexplainedSolidStarts(const Volume<T>& v, const Sampler
             if (smp.Voxel(x, y, z) < 0.5 * kSolid) continue;  // most unexplained blocks are pore
             double sum = 0.0;
             for (int k = 0; k < 8; ++k) sum += smp.Voxel(x + (k & 1), y + ((k >> 1) & 1), z + (k >> 2));
-            if (sum >= 8.0 * kSolid) found[sl].push_back(bx + bnx * (by + bny * bz));
+            if (sum >= 8.0 * kSolid && count.fetch_add(1, std::memory_order_relaxed) < max_blocks)
+              found[sl].push_back(bx + bnx * (by + bny * bz));
           }
         }
     }
+  }
+  if (count.load() > max_blocks) {
+    if (gave_up) *gave_up = true;
+    return starts;
   }
   std::vector<std::int64_t> blocks;
   for (const auto& f : found) blocks.insert(blocks.end(), f.begin(), f.end());
@@ -675,7 +688,7 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
     std::vector<std::vector<std::int64_t>> solid_blocks;
     if (model) {
       const Sampler<T> probe(v, levels, false);
-      for (SolidStart& s0 : UnexplainedSolidStarts(v, probe, st)) {
+      for (SolidStart& s0 : UnexplainedSolidStarts(v, probe, st, &rs.unexplained_search_given_up)) {
         State s1;
         s1.centre = s0.centre;
         s1.r_peak = s1.radius = s0.radius;

@@ -371,6 +371,9 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
   sum.edge_sigma_estimated = rs.edge_sigma_estimated;
   sum.num_rejected = rs.rejected;
   sum.num_from_solid = rs.from_unexplained_solid;
+  if (rs.unexplained_search_given_up)
+    sum.warnings.push_back("over 2 % of the volume is solid that no fitted sphere explains (particles that are not "
+                           "spheres, or solid the candidates missed); the search for missed spheres in it was skipped");
   std::vector<SphereVox> spheres;
   std::vector<const RefinedSphere*> kept;
   for (const auto& r : refined) {

@@ -65,6 +65,25 @@ TEST(SegmentationCases, SolidAboveTheLargestRadiusStaysDropped) {
   EXPECT_TRUE(warned);
 }
 
+TEST(SegmentationCases, SolidThatIsNoSpheresIsWarnedAbout) {
+  // An irregular network (smoothed noise above its median: no spheres at all). Most of its solid is
+  // unexplained by whatever spheres are fitted, so the search for missed spheres in it is given up
+  // (its lists would grow with the volume: 8 GB at 2048^3) and the scan says why.
+  VolumeF32 f({64, 64, 64}, 0.0f);
+  std::mt19937 rng(11);
+  std::normal_distribution<float> n01(0.0f, 1.0f);
+  for (auto& x : f.span()) x = n01(rng);
+  GaussianSmooth(f, 3.0);
+  for (auto& x : f.span()) x = x > 0.0f ? 1.0f : 0.0f;
+  GaussianSmooth(f, 1.0);
+  for (auto& x : f.span()) x = 100.0f + 100.0f * x + 5.0f * n01(rng);
+  const auto res = SegmentScan(f, SegmentationOptions{});
+  bool warned = false;
+  for (const auto& w : res.summary.warnings) warned = warned || w.find("no fitted sphere explains") != std::string::npos;
+  EXPECT_TRUE(warned);
+  EXPECT_EQ(res.summary.num_from_solid, 0);
+}
+
 TEST(SegmentationCases, OneSphereInMetres) {
   const Vec3 c(20.3, 21.7, 19.6);
   VolumeF32 v = RenderSpheres({40, 40, 40}, {{c, 9.0}}, 1.0, 5.0);
