@@ -1,10 +1,14 @@
 #include "segmentation/candidates.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <numeric>
 #include <unordered_map>
 
+#include "core/units.h"
 #include "segmentation/edt.h"
+#include "segmentation/sampler.h"
 
 namespace tomosinter {
 
@@ -325,5 +329,132 @@ template std::vector<Candidate> DetectCandidates(const Volume<std::uint16_t>&, c
 template std::vector<Candidate> DetectCandidates(const Volume<float>&, const GreyLevels&,
                                                  const CandidateOptions&, const SlabOptions&,
                                                  CandidateStats*, const ProgressCallback&);
+
+// Unexplained solid (candidates.h). The 1-voxel margin keeps the spheres' blurred edges out; the
+// fillets of big necks reach up to 0.3 a beyond the spheres and stay under the size cut.
+template <typename T>
+std::vector<SolidStart> UnexplainedSolidStarts(const Volume<T>& v, const GreyLevels& levels,
+                                              const std::vector<std::pair<Vec3, double>>& spheres, bool* gave_up) {
+  const Sampler<T> smp(v, levels, false);
+  constexpr double kUnexplainedMargin = 1.0, kSolid = 0.75, kMinBallRadius = 3.0, kMaxShare = 0.02;
+  constexpr std::int64_t kSlab = 16;
+  const std::int64_t bnx = v.nx() / 2, bny = v.ny() / 2, bnz = v.nz() / 2;
+  std::vector<SolidStart> starts;
+  if (bnx < 3 || bny < 3 || bnz < 3) return starts;
+  const std::int64_t nslabs = (bnz + kSlab - 1) / kSlab;
+  std::vector<std::vector<std::int64_t>> found(nslabs);
+  // Memory bound: where more than kMaxShare of the blocks are unexplained solid (a powder that is not
+  // spherical, a failed segmentation) the search is given up: its lists would take up to 16 bytes a
+  // block (8 GB at 2048^3), and so much solid is no handful of missed spheres. Sphere packings read
+  // 0.2-0.5 % (independent renders, 96^3 and 128^3), an irregular network 3.8 %.
+  const std::int64_t max_blocks = static_cast<std::int64_t>(kMaxShare * static_cast<double>(bnx * bny * bnz));
+  std::atomic<std::int64_t> count{0};
+#pragma omp parallel
+  {
+    std::vector<std::uint8_t> mask;
+#pragma omp for schedule(dynamic, 1)
+    for (std::int64_t sl = 0; sl < nslabs; ++sl) {
+      const std::int64_t bz0 = sl * kSlab, bz1 = std::min(bnz, bz0 + kSlab);
+      mask.assign(static_cast<std::size_t>(bnx * bny * (bz1 - bz0)), 0);
+      for (const auto& [c, radius] : spheres) {
+        const double reach = radius + kUnexplainedMargin;
+        // Block (bx, by, bz) is centred at 2 b + 0.5 voxels.
+        const std::int64_t z_lo = std::max(bz0, static_cast<std::int64_t>(std::ceil((c.z() - reach - 0.5) / 2.0)));
+        const std::int64_t z_hi = std::min(bz1 - 1, static_cast<std::int64_t>(std::floor((c.z() + reach - 0.5) / 2.0)));
+        for (std::int64_t bz = z_lo; bz <= z_hi; ++bz) {
+          const double dz = 2.0 * bz + 0.5 - c.z();
+          const std::int64_t y_lo = std::max<std::int64_t>(0, static_cast<std::int64_t>(std::ceil((c.y() - reach - 0.5) / 2.0)));
+          const std::int64_t y_hi = std::min(bny - 1, static_cast<std::int64_t>(std::floor((c.y() + reach - 0.5) / 2.0)));
+          for (std::int64_t by = y_lo; by <= y_hi; ++by) {
+            const double dy = 2.0 * by + 0.5 - c.y();
+            const double e2 = reach * reach - dy * dy - dz * dz;
+            if (e2 < 0) continue;
+            const double e = std::sqrt(e2);
+            const std::int64_t x_lo = std::max<std::int64_t>(0, static_cast<std::int64_t>(std::ceil((c.x() - e - 0.5) / 2.0)));
+            const std::int64_t x_hi = std::min(bnx - 1, static_cast<std::int64_t>(std::floor((c.x() + e - 0.5) / 2.0)));
+            if (x_lo > x_hi) continue;
+            std::uint8_t* row = mask.data() + bnx * (by + bny * (bz - bz0));
+            std::fill(row + x_lo, row + x_hi + 1, std::uint8_t{1});
+          }
+        }
+      }
+      for (std::int64_t bz = bz0; bz < bz1; ++bz)
+        for (std::int64_t by = 0; by < bny; ++by) {
+          const std::uint8_t* row = mask.data() + bnx * (by + bny * (bz - bz0));
+          for (std::int64_t bx = 0; bx < bnx; ++bx) {
+            if (row[bx]) continue;
+            const std::int64_t x = 2 * bx, y = 2 * by, z = 2 * bz;
+            if (smp.Voxel(x, y, z) < 0.5 * kSolid) continue;  // most unexplained blocks are pore
+            double sum = 0.0;
+            for (int k = 0; k < 8; ++k) sum += smp.Voxel(x + (k & 1), y + ((k >> 1) & 1), z + (k >> 2));
+            if (sum >= 8.0 * kSolid && count.fetch_add(1, std::memory_order_relaxed) < max_blocks)
+              found[sl].push_back(bx + bnx * (by + bny * bz));
+          }
+        }
+    }
+  }
+  if (count.load() > max_blocks) {
+    if (gave_up) *gave_up = true;
+    return starts;
+  }
+  std::vector<std::int64_t> blocks;
+  for (const auto& f : found) blocks.insert(blocks.end(), f.begin(), f.end());
+  if (blocks.empty()) return starts;
+  // 26-connected components (union-find over the sorted keys).
+  std::sort(blocks.begin(), blocks.end());
+  std::vector<std::size_t> parent(blocks.size());
+  std::iota(parent.begin(), parent.end(), std::size_t{0});
+  auto root = [&](std::size_t i) {
+    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+    return i;
+  };
+  for (std::size_t i = 0; i < blocks.size(); ++i) {
+    const std::int64_t bx = blocks[i] % bnx, by = blocks[i] / bnx % bny, bz = blocks[i] / (bnx * bny);
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const std::int64_t x = bx + dx, y = by + dy, z = bz + dz;
+          if (x < 0 || y < 0 || z < 0 || x >= bnx || y >= bny || z >= bnz) continue;
+          const std::int64_t key = x + bnx * (y + bny * z);
+          if (key >= blocks[i]) continue;  // each pair once, from its later block
+          const auto it = std::lower_bound(blocks.begin(), blocks.end(), key);
+          if (it != blocks.end() && *it == key) parent[root(i)] = root(static_cast<std::size_t>(it - blocks.begin()));
+        }
+  }
+  std::unordered_map<std::size_t, std::size_t> index_of;  // root -> component
+  std::vector<SolidStart> comps;
+  std::vector<char> at_face;
+  for (std::size_t i = 0; i < blocks.size(); ++i) {
+    const auto [it, added] = index_of.try_emplace(root(i), comps.size());
+    if (added) comps.push_back({Vec3::Zero(), 0.0, {}}), at_face.push_back(0);
+    SolidStart& c = comps[it->second];
+    const std::int64_t bx = blocks[i] % bnx, by = blocks[i] / bnx % bny, bz = blocks[i] / (bnx * bny);
+    c.blocks.emplace_back(2.0 * bx + 0.5, 2.0 * by + 0.5, 2.0 * bz + 0.5);
+    c.centre += c.blocks.back();
+    if (bx == 0 || by == 0 || bz == 0 || bx == bnx - 1 || by == bny - 1 || bz == bnz - 1) at_face[it->second] = 1;
+  }
+  const double min_blocks = 4.0 / 3.0 * kPi * std::pow(kMinBallRadius, 3) / 8.0;
+  double r_max = 0.0;
+  for (const auto& s : spheres) r_max = std::max(r_max, s.second);
+  for (std::size_t k = 0; k < comps.size(); ++k) {
+    SolidStart& c = comps[k];
+    if (at_face[k] || static_cast<double>(c.blocks.size()) < min_blocks) continue;
+    c.centre /= static_cast<double>(c.blocks.size());
+    c.radius = std::cbrt(3.0 * 8.0 * static_cast<double>(c.blocks.size()) / (4.0 * kPi)) + kUnexplainedMargin;
+    // Solid larger than 1.5x the largest sphere is no missed sphere (a sample holder, a sintered
+    // mass): not fitted.
+    if (c.radius > 1.5 * r_max) continue;
+    starts.push_back(std::move(c));
+  }
+  return starts;
+}
+
+
+template std::vector<SolidStart> UnexplainedSolidStarts(const Volume<std::uint8_t>&, const GreyLevels&,
+                                                       const std::vector<std::pair<Vec3, double>>&, bool*);
+template std::vector<SolidStart> UnexplainedSolidStarts(const Volume<std::uint16_t>&, const GreyLevels&,
+                                                       const std::vector<std::pair<Vec3, double>>&, bool*);
+template std::vector<SolidStart> UnexplainedSolidStarts(const Volume<float>&, const GreyLevels&,
+                                                       const std::vector<std::pair<Vec3, double>>&, bool*);
 
 }  // namespace tomosinter

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "core/log.h"
@@ -66,5 +67,24 @@ PolarityEstimate EstimatePolarity(const Volume<T>& v, const GreyLevels& levels, 
 // any order; output sorted by decreasing radius.
 std::vector<Candidate> SuppressNonMaxima(std::vector<Candidate> candidates, double fraction,
                                          double radius_slack = 0.0);
+
+// Starts for spheres the distance maxima miss: a small sphere between fat lenses to larger ones has
+// no maximum of its own (its distance ridge rises into a neighbour), so no candidate. Solid that
+// none of `spheres` (centre, radius; voxels) explains: 2x2x2 blocks that read >= 0.75 solid more
+// than 1 voxel outside every sphere, grouped into 26-connected components; a component of at least
+// a radius-3 ball's volume, off the volume's faces and no larger than 1.5x the largest sphere gives
+// a start at its centroid with the radius of a ball of its volume + 1. Blocks are scanned in slabs
+// of 16 block layers (spheres rasterised per slab: ~ nx ny / 4 bytes a slab and thread). Where
+// over 2 % of the blocks are such solid the search is given up (*gave_up set, no starts): a powder
+// that is not spherical, whose lists would take up to 16 bytes a block.
+struct SolidStart {
+  Vec3 centre = Vec3::Zero();
+  double radius = 0.0;
+  std::vector<Vec3> blocks;  // the component's block centres (voxels)
+};
+
+template <typename T>
+std::vector<SolidStart> UnexplainedSolidStarts(const Volume<T>& v, const GreyLevels& levels,
+                                              const std::vector<std::pair<Vec3, double>>& spheres, bool* gave_up);
 
 }  // namespace tomosinter

@@ -1,7 +1,6 @@
 #include "segmentation/refine.h"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <limits>
 #include <numeric>
@@ -446,140 +445,6 @@ double InsideShare(const Vec3& c, double r, const double extent[3]) {
   return share;
 }
 
-// Solid no sphere explains, as starts for spheres the distance maxima missed: a small sphere between
-// fat lenses to larger ones has no maximum of its own (its distance ridge rises into a neighbour),
-// so no candidate. 2x2x2 blocks that read >= 0.75 solid with their centre more than kUnexplainedMargin
-// outside every sphere (the states `st`) are grouped into 26-connected components; a component of
-// at least the volume of a ball of radius kMinBallRadius that keeps off the volume's faces, and no
-// larger than 1.5x the largest sphere, gives a start at its centroid with the radius of a ball of
-// its volume, enlarged by the margin. The blocks are scanned in
-// slabs of 16 block layers (spheres rasterised per slab: memory ~ nx ny / 4 bytes a slab and thread).
-// Fillets of big necks reach up to 0.3 a beyond the spheres and stay under the size cut.
-struct SolidStart {
-  Vec3 centre;
-  double radius;
-  std::vector<std::int64_t> blocks;  // the component's block keys (bx + bnx (by + bny bz))
-};
-
-template <typename T>
-std::vector<SolidStart> UnexplainedSolidStarts(const Volume<T>& v, const Sampler<T>& smp, const std::vector<State>& st,
-                                              bool* gave_up) {
-  constexpr double kUnexplainedMargin = 1.0, kSolid = 0.75, kMinBallRadius = 3.0, kMaxShare = 0.02;
-  constexpr std::int64_t kSlab = 16;
-  const std::int64_t bnx = v.nx() / 2, bny = v.ny() / 2, bnz = v.nz() / 2;
-  std::vector<SolidStart> starts;
-  if (bnx < 3 || bny < 3 || bnz < 3) return starts;
-  const std::int64_t nslabs = (bnz + kSlab - 1) / kSlab;
-  std::vector<std::vector<std::int64_t>> found(nslabs);
-  // Memory bound: where more than kMaxShare of the blocks are unexplained solid (a powder that is not
-  // spherical, a failed segmentation) the search is given up: its lists would take up to 16 bytes a
-  // block (8 GB at 2048^3), and so much solid is no handful of missed spheres. Sphere packings read
-  // 0.2-0.5 % (independent renders, 96^3 and 128^3), an irregular network 3.8 %.
-  const std::int64_t max_blocks = static_cast<std::int64_t>(kMaxShare * static_cast<double>(bnx * bny * bnz));
-  std::atomic<std::int64_t> count{0};
-#pragma omp parallel
-  {
-    std::vector<std::uint8_t> mask;
-#pragma omp for schedule(dynamic, 1)
-    for (std::int64_t sl = 0; sl < nslabs; ++sl) {
-      const std::int64_t bz0 = sl * kSlab, bz1 = std::min(bnz, bz0 + kSlab);
-      mask.assign(static_cast<std::size_t>(bnx * bny * (bz1 - bz0)), 0);
-      for (const State& s : st) {
-        if (!s.valid) continue;
-        const double reach = s.radius + kUnexplainedMargin;
-        const Vec3& c = s.centre;
-        // Block (bx, by, bz) is centred at 2 b + 0.5 voxels.
-        const std::int64_t z_lo = std::max(bz0, static_cast<std::int64_t>(std::ceil((c.z() - reach - 0.5) / 2.0)));
-        const std::int64_t z_hi = std::min(bz1 - 1, static_cast<std::int64_t>(std::floor((c.z() + reach - 0.5) / 2.0)));
-        for (std::int64_t bz = z_lo; bz <= z_hi; ++bz) {
-          const double dz = 2.0 * bz + 0.5 - c.z();
-          const std::int64_t y_lo = std::max<std::int64_t>(0, static_cast<std::int64_t>(std::ceil((c.y() - reach - 0.5) / 2.0)));
-          const std::int64_t y_hi = std::min(bny - 1, static_cast<std::int64_t>(std::floor((c.y() + reach - 0.5) / 2.0)));
-          for (std::int64_t by = y_lo; by <= y_hi; ++by) {
-            const double dy = 2.0 * by + 0.5 - c.y();
-            const double e2 = reach * reach - dy * dy - dz * dz;
-            if (e2 < 0) continue;
-            const double e = std::sqrt(e2);
-            const std::int64_t x_lo = std::max<std::int64_t>(0, static_cast<std::int64_t>(std::ceil((c.x() - e - 0.5) / 2.0)));
-            const std::int64_t x_hi = std::min(bnx - 1, static_cast<std::int64_t>(std::floor((c.x() + e - 0.5) / 2.0)));
-            if (x_lo > x_hi) continue;
-            std::uint8_t* row = mask.data() + bnx * (by + bny * (bz - bz0));
-            std::fill(row + x_lo, row + x_hi + 1, std::uint8_t{1});
-          }
-        }
-      }
-      for (std::int64_t bz = bz0; bz < bz1; ++bz)
-        for (std::int64_t by = 0; by < bny; ++by) {
-          const std::uint8_t* row = mask.data() + bnx * (by + bny * (bz - bz0));
-          for (std::int64_t bx = 0; bx < bnx; ++bx) {
-            if (row[bx]) continue;
-            const std::int64_t x = 2 * bx, y = 2 * by, z = 2 * bz;
-            if (smp.Voxel(x, y, z) < 0.5 * kSolid) continue;  // most unexplained blocks are pore
-            double sum = 0.0;
-            for (int k = 0; k < 8; ++k) sum += smp.Voxel(x + (k & 1), y + ((k >> 1) & 1), z + (k >> 2));
-            if (sum >= 8.0 * kSolid && count.fetch_add(1, std::memory_order_relaxed) < max_blocks)
-              found[sl].push_back(bx + bnx * (by + bny * bz));
-          }
-        }
-    }
-  }
-  if (count.load() > max_blocks) {
-    if (gave_up) *gave_up = true;
-    return starts;
-  }
-  std::vector<std::int64_t> blocks;
-  for (const auto& f : found) blocks.insert(blocks.end(), f.begin(), f.end());
-  if (blocks.empty()) return starts;
-  // 26-connected components (union-find over the sorted keys).
-  std::sort(blocks.begin(), blocks.end());
-  std::vector<std::size_t> parent(blocks.size());
-  std::iota(parent.begin(), parent.end(), std::size_t{0});
-  auto root = [&](std::size_t i) {
-    while (parent[i] != i) i = parent[i] = parent[parent[i]];
-    return i;
-  };
-  for (std::size_t i = 0; i < blocks.size(); ++i) {
-    const std::int64_t bx = blocks[i] % bnx, by = blocks[i] / bnx % bny, bz = blocks[i] / (bnx * bny);
-    for (int dz = -1; dz <= 1; ++dz)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dx = -1; dx <= 1; ++dx) {
-          const std::int64_t x = bx + dx, y = by + dy, z = bz + dz;
-          if (x < 0 || y < 0 || z < 0 || x >= bnx || y >= bny || z >= bnz) continue;
-          const std::int64_t key = x + bnx * (y + bny * z);
-          if (key >= blocks[i]) continue;  // each pair once, from its later block
-          const auto it = std::lower_bound(blocks.begin(), blocks.end(), key);
-          if (it != blocks.end() && *it == key) parent[root(i)] = root(static_cast<std::size_t>(it - blocks.begin()));
-        }
-  }
-  std::unordered_map<std::size_t, std::size_t> index_of;  // root -> component
-  std::vector<SolidStart> comps;
-  std::vector<char> at_face;
-  for (std::size_t i = 0; i < blocks.size(); ++i) {
-    const auto [it, added] = index_of.try_emplace(root(i), comps.size());
-    if (added) comps.push_back({Vec3::Zero(), 0.0, {}}), at_face.push_back(0);
-    SolidStart& c = comps[it->second];
-    const std::int64_t bx = blocks[i] % bnx, by = blocks[i] / bnx % bny, bz = blocks[i] / (bnx * bny);
-    c.blocks.push_back(blocks[i]);
-    c.centre += Vec3(2.0 * bx + 0.5, 2.0 * by + 0.5, 2.0 * bz + 0.5);
-    if (bx == 0 || by == 0 || bz == 0 || bx == bnx - 1 || by == bny - 1 || bz == bnz - 1) at_face[it->second] = 1;
-  }
-  const double min_blocks = 4.0 / 3.0 * kPi * std::pow(kMinBallRadius, 3) / 8.0;
-  double r_max = 0.0;
-  for (const State& s : st)
-    if (s.valid) r_max = std::max(r_max, s.radius);
-  for (std::size_t k = 0; k < comps.size(); ++k) {
-    SolidStart& c = comps[k];
-    if (at_face[k] || static_cast<double>(c.blocks.size()) < min_blocks) continue;
-    c.centre /= static_cast<double>(c.blocks.size());
-    c.radius = std::cbrt(3.0 * 8.0 * static_cast<double>(c.blocks.size()) / (4.0 * kPi)) + kUnexplainedMargin;
-    // Solid larger than 1.5x the largest sphere is no missed sphere (a sample holder, a sintered
-    // mass): not fitted.
-    if (c.radius > 1.5 * r_max) continue;
-    starts.push_back(std::move(c));
-  }
-  return starts;
-}
-
 }  // namespace
 
 double FitErfWidth(const std::vector<double>& us, const std::vector<double>& fs, double fallback) {
@@ -685,10 +550,12 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
     // (not a fit that wandered onto a neighbour's surroundings). Before 2026-12-23 such a sphere (R 8
     // between fat lenses, independent 96^3 render at PSF 1.5) was missed, and a neighbour fitted
     // without it ended 0.26 voxel off.
-    std::vector<std::vector<std::int64_t>> solid_blocks;
+    std::vector<std::vector<Vec3>> solid_blocks;
     if (model) {
-      const Sampler<T> probe(v, levels, false);
-      for (SolidStart& s0 : UnexplainedSolidStarts(v, probe, st, &rs.unexplained_search_given_up)) {
+      std::vector<std::pair<Vec3, double>> fitted;
+      for (const State& s : st)
+        if (s.valid) fitted.emplace_back(s.centre, s.radius);
+      for (SolidStart& s0 : UnexplainedSolidStarts(v, levels, fitted, &rs.unexplained_search_given_up)) {
         State s1;
         s1.centre = s0.centre;
         s1.r_peak = s1.radius = s0.radius;
@@ -856,13 +723,9 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
         r.valid = false;  // too few profiles and no voxel fit: no sphere found here
       }
       if (i >= n_candidates && r.valid) {
-        const std::vector<std::int64_t>& blocks = solid_blocks[i - n_candidates];
-        const std::int64_t bnx = v.nx() / 2, bny = v.ny() / 2;
+        const std::vector<Vec3>& blocks = solid_blocks[i - n_candidates];
         std::size_t held = 0;
-        for (std::int64_t key : blocks) {
-          const Vec3 q(2.0 * (key % bnx) + 0.5, 2.0 * (key / bnx % bny) + 0.5, 2.0 * (key / (bnx * bny)) + 0.5);
-          held += (q - r.centre_vox).norm() < r.radius_vox;
-        }
+        for (const Vec3& q : blocks) held += (q - r.centre_vox).norm() < r.radius_vox;
         if (2 * held < blocks.size()) r.valid = false;
       }
       // With modelled neighbours the voxel fit is the measurement and the flag says whether it

@@ -49,7 +49,7 @@ TEST(SegmentationCases, AllSolidWithManualLevels) {
 
 TEST(SegmentationCases, SolidAboveTheLargestRadiusStaysDropped) {
   // A solid body above candidates.max_radius_vox (a holder, an all-solid region) has its distance
-  // maximum dropped with a warning; the search for spheres in unexplained solid (refine.cc) must
+  // maximum dropped with a warning; the search for spheres in unexplained solid (candidates.h) must
   // not fit it after all: it skips solid larger than 1.5x the largest sphere.
   std::vector<testing::TestSphere> spheres{{Vec3(40.2, 40.1, 39.8), 24.0}};
   for (int k = 0; k < 4; ++k) spheres.push_back({Vec3(10.3 + 60.0 * (k % 2), 10.2 + 60.0 * (k / 2), 70.1), 7.0});

@@ -71,7 +71,7 @@ def main():
     h = run(1.5, 50)
     checks += [
         # One R 8 sphere between five fat lenses has no distance maximum; it is found in the solid
-        # no fitted sphere explains (refine.cc, UnexplainedSolidStarts): 60 of 61 before.
+        # no fitted sphere explains (candidates.h, UnexplainedSolidStarts): 60 of 61 before.
         ("PSF 1.5 SNR 50: every sphere inside found", h["found"] == h["inside"]),
         ("PSF 1.5 SNR 50: centre RMS <= 0.08 voxel", h["centre_rms"] <= 0.08),
         ("PSF 1.5 SNR 50: radius RMS <= 0.04 and |mean| <= 0.02 voxel", h["radius_rms"] <= 0.04 and abs(h["radius_mean"]) <= 0.02),

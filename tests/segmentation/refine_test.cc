@@ -208,7 +208,7 @@ TEST(SegmentationRefine, SphereWithoutADistanceMaximumIsFoundInUnexplainedSolid)
   // A sphere of R 8.2 joined to five larger neighbours by plain lenses of a = 3.7-4.9 (a/R
   // 0.45-0.6; the geometry of the independent phantom's 96^3 render, seed 1, where it was the one
   // sphere missed): the distance transform has no maximum of its own there, so no candidate. The
-  // solid no fitted sphere explains gives it a start (refine.cc, UnexplainedSolidStarts); before, the
+  // solid no fitted sphere explains gives it a start (candidates.h, UnexplainedSolidStarts); before, the
   // scan had five particles. Blur 1.5, noise-free and SNR 10.
   const Vec3 o(30.0, 46.0, 10.0);
   const std::vector<TestSphere> spheres{{Vec3(58.72, 82.23, 34.15) - o, 8.16}, {Vec3(52.28, 76.17, 51.37) - o, 13.69},
