@@ -451,9 +451,9 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
     PairContact pc;
     pc.i = i;
     pc.j = j;
-    // The pair's own grey levels: the mean of the two spheres' local levels (their voxel fits), so
-    // that a contrast varying across the scan (beam hardening: cupping) does not read as missing or
-    // extra neck solid. Before 2026-12-23 the scan's levels: with the contrast 10 % lower on the
+    // The pair's own grey levels: the mean of the two spheres' levels (the smooth trend of their
+    // voxel fits' levels, SmoothLocalLevels; NaN where no trend is fitted), so that a contrast
+    // varying across the scan (beam hardening: cupping) does not read as missing or extra solid. Before 2026-12-23 the scan's levels: with the contrast 10 % lower on the
     // axis (independent phantom, --cupping 0.1) 42 necks of a >= 1.5 were ambiguous, Z_in 5.27 for
     // 6.30. The scan's levels where a sphere has none (not voxel-fitted) or the local contrast is
     // implausible (under 0.3 of the scan's or of the other sign).
@@ -708,8 +708,9 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
     // neck: at radii 1, 1.5, ... voxels up to the neck's radius (the larger of the connected model's
     // waist, which the hole's pore shrinks, and the spheres' intersection circle), 8 lines each. Only
     // a second test: a line across a gap under ~1.4 sigma stays above half solid, so a neck also
-    // needs the strong evidence above. Before 2026-12-23 the axis alone: on an independent packing (holes in random directions)
-    // 3 necks of a = 2.4-2.6 voxels with 2 ln B = 41-74 and one of a = 3.2 were counted ambiguous.
+    // needs the strong evidence above. Before 2026-12-23 the axis alone: on an independent packing
+    // (holes in random directions) 3 necks of a = 2.4-2.6 voxels with 2 ln B = 41-74 and one of
+    // a = 3.2 were counted ambiguous.
     auto link_solid = [&](double a_max) {
       if (link_min >= o.solid_fraction_min) return true;
       if (!(a_max >= 1.0)) return false;
