@@ -616,11 +616,23 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
     constexpr int kFaceShells = 5;
     constexpr double kFaceMinShare = 0.2;
     std::vector<char> redo(n, 1), ok(n, 0);
+    const std::vector<State> profile_fits = st;  // the starts of the outliers' second look, below
     // A face start's fit is "small" below 0.7 of the median radius of the spheres the profiles found.
     std::vector<double> profile_radii;
     for (std::size_t i = 0; i < n; ++i)
       if (out[i].valid && !st[i].weak) profile_radii.push_back(st[i].radius);
     const double face_small = profile_radii.empty() ? 0.0 : 0.7 * Median(profile_radii);
+    const auto store = [&](RefinedSphere* r, const Vec3& c, double rad, double cs, double rsg,
+                           const std::vector<FoundHole>& found, double pore_f, double solid_f) {
+      r->centre_vox = c;
+      r->radius_vox = rad;
+      r->centre_sigma_vox = cs;
+      r->radius_sigma_vox = rsg;
+      r->holes.clear();
+      for (const FoundHole& h : found) r->holes.push_back({h.dir, h.a, h.depth, h.z});
+      r->pore_grey = levels.pore + pore_f * (levels.solid - levels.pore);
+      r->solid_grey = levels.pore + solid_f * (levels.solid - levels.pore);
+    };
     for (int round = 0; round < (model ? kRounds : 1); ++round) {
 #pragma omp parallel for schedule(dynamic, 4)
       for (std::size_t i = 0; i < n; ++i) {
@@ -675,14 +687,7 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
           }
         }
         if (fitted) {
-          r.centre_vox = c;
-          r.radius_vox = rad;
-          r.centre_sigma_vox = cs;
-          r.radius_sigma_vox = rsg;
-          r.holes.clear();
-          for (const FoundHole& h : found) r.holes.push_back({h.dir, h.a, h.depth, h.z});
-          r.pore_grey = levels.pore + pore_f * (levels.solid - levels.pore);
-          r.solid_grey = levels.pore + solid_f * (levels.solid - levels.pore);
+          store(&r, c, rad, cs, rsg, found, pore_f, solid_f);
           ok[i] = 1;
         }
       }
@@ -710,6 +715,76 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
 #pragma omp parallel for schedule(dynamic, 16)
       for (std::size_t i = 0; i < n; ++i)
         if (moved[i]) balls[i] = NeighbourBall(st[i].radius, std::max(0.3, data_sigma));
+    }
+    if (model) {
+      // A second look at the outliers: an interior sphere whose centre uncertainty times its radius
+      // (about constant for one scan's noise and blur: the Cramer-Rao bound of a shell goes as 1/R)
+      // exceeds kOutlierRatio times the median is refitted, with the final neighbours, from its
+      // distance maximum and from its profile fit. A refit that is no longer an outlier and lies more
+      // than kOutlierMove away replaces the fit (the smaller uncertainty of the two where both do),
+      // and the sphere's neighbours are refitted once with it. A fit can settle in the wrong basin of
+      // the rounds' masks: on an independent PSF 1.5, SNR 10 packing (one noise realisation of four)
+      // a sphere stood 0.71 voxel off with 2.5x the median uncertainty, refitted 0.16; smaller
+      // moves (0.01-0.09 voxel, a different mask of equal merit) are left alone: taking them made
+      // the SNR 50 renders worse (docs/segmentation.md).
+      constexpr double kOutlierRatio = 2.0, kOutlierMove = 0.2;
+      const auto interior = [&](const RefinedSphere& r) {
+        const Vec3 lo = r.centre_vox - Vec3::Constant(r.radius_vox), hi = r.centre_vox + Vec3::Constant(r.radius_vox);
+        return lo.x() >= -0.5 && lo.y() >= -0.5 && lo.z() >= -0.5 && hi.x() <= v.nx() - 0.5 && hi.y() <= v.ny() - 0.5 &&
+               hi.z() <= v.nz() - 0.5;
+      };
+      std::vector<double> q;
+      for (std::size_t i = 0; i < n; ++i)
+        if (out[i].valid && ok[i] && interior(out[i])) q.push_back(out[i].centre_sigma_vox * out[i].radius_vox);
+      const double q_max = q.size() >= 8 ? kOutlierRatio * Median(q) : 0.0;
+      std::vector<char> repaired(n, 0);
+#pragma omp parallel for schedule(dynamic, 1)
+      for (std::size_t i = 0; i < n; ++i) {
+        RefinedSphere& r = out[i];
+        if (!(q_max > 0.0) || !r.valid || !ok[i] || !interior(r) || !(r.centre_sigma_vox * r.radius_vox > q_max)) continue;
+        const std::pair<Vec3, double> starts[2] = {{cand[i].centre_vox, cand[i].radius_vox},
+                                                   {profile_fits[i].centre, profile_fits[i].radius}};
+        double best = std::numeric_limits<double>::infinity();
+        const Vec3 was = r.centre_vox;
+        for (const auto& [c0, r0] : starts) {
+          Vec3 c = c0;
+          double rad = r0, cs = 0.0, rsg = 0.0, pore_f = 0.0, solid_f = 1.0;
+          std::vector<FoundHole> found;
+          if (!VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg, &found, 0.5,
+                        3, &pore_f, &solid_f) ||
+              !(cs * rad <= q_max) || !(cs < best) || (c - was).norm() <= kOutlierMove)
+            continue;
+          best = cs;
+          store(&r, c, rad, cs, rsg, found, pore_f, solid_f);
+          repaired[i] = 1;
+        }
+      }
+      std::vector<char> refit(n, 0);
+      for (std::size_t i = 0; i < n; ++i) {
+        if (!repaired[i]) continue;
+        ++rs.outliers_refitted;
+        st[i].centre = out[i].centre_vox;
+        st[i].radius = out[i].radius_vox;
+        balls[i] = NeighbourBall(st[i].radius, std::max(0.3, data_sigma));
+      }
+      for (std::size_t i = 0; i < n; ++i)
+        for (Neighbour& nb : nbs[i])
+          if (repaired[nb.index]) {
+            nb.centre = st[nb.index].centre;
+            nb.radius = st[nb.index].radius;
+            refit[i] = out[i].valid && ok[i] && !repaired[i];
+          }
+#pragma omp parallel for schedule(dynamic, 1)
+      for (std::size_t i = 0; i < n; ++i) {
+        if (!refit[i]) continue;
+        RefinedSphere& r = out[i];
+        Vec3 c = r.centre_vox;
+        double rad = r.radius_vox, cs = 0.0, rsg = 0.0, pore_f = 0.0, solid_f = 1.0;
+        std::vector<FoundHole> found;
+        if (VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg, &found, 0.5, 3,
+                     &pore_f, &solid_f))
+          store(&r, c, rad, cs, rsg, found, pore_f, solid_f);
+      }
     }
     for (std::size_t i = 0; i < n; ++i) {
       if (!out[i].valid) continue;

@@ -24,7 +24,9 @@ std::string SegmentationSummary::BriefReport() const {
   std::ostringstream os;
   os << "segmentation: " << termination << ", " << num_voxels << " voxels, " << num_particles << " particles ("
      << num_candidates << " candidates, " << num_rejected << " rejected, "
-     << (num_from_solid > 0 ? std::to_string(num_from_solid) + " from unexplained solid, " : "") << num_poor_fit << " poor fit, "
+     << (num_from_solid > 0 ? std::to_string(num_from_solid) + " from unexplained solid, " : "")
+     << (num_outliers_refitted > 0 ? std::to_string(num_outliers_refitted) + " outlier fits refitted, " : "")
+     << num_poor_fit << " poor fit, "
      << num_touching_border << " at the border), " << num_contacts << " necks, " << num_ambiguous
      << " ambiguous pairs, " << num_markers << " marker holes\n";
   os << "grey levels: pore " << grey.pore << ", solid " << grey.solid << " (histogram " << grey_histogram.method
@@ -371,6 +373,7 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
   sum.edge_sigma_estimated = rs.edge_sigma_estimated;
   sum.num_rejected = rs.rejected;
   sum.num_from_solid = rs.from_unexplained_solid;
+  sum.num_outliers_refitted = rs.outliers_refitted;
   if (rs.unexplained_search_given_up)
     sum.warnings.push_back("over 2 % of the volume is solid that no fitted sphere explains (particles that are not "
                            "spheres, or solid the candidates missed); the search for missed spheres in it was skipped");

@@ -29,6 +29,7 @@ struct SegmentationSummary {
   std::int64_t num_particles = 0;
   std::int64_t num_rejected = 0;       // candidates without an acceptable sphere fit
   std::int64_t num_from_solid = 0;     // spheres found in solid no candidate's sphere explains
+  std::int64_t num_outliers_refitted = 0;  // fits over twice the median uncertainty replaced from another start
   std::int64_t num_poor_fit = 0;
   std::int64_t num_touching_border = 0;
   std::int64_t num_contacts = 0;       // confirmed necks

@@ -34,11 +34,18 @@ def main():
     sys.path.insert(0, scripts)
     from compare_independent import compare
 
-    def run(psf, snr):
+    def run(psf, snr, edge=96, seed=1, noise_seed=None):
+        """With noise_seed, the render is made noise-free and the noise added here from that seed (another
+        realisation of the same packing than the generator's own)."""
         with tempfile.TemporaryDirectory() as tmp:
             prefix = os.path.join(tmp, "ind")
-            subprocess.run([sys.executable, os.path.join(scripts, "independent_phantom.py"), prefix, "--edge", "96",
-                            "--seed", "1", "--psf", str(psf), "--snr", str(snr)], check=True)
+            subprocess.run([sys.executable, os.path.join(scripts, "independent_phantom.py"), prefix, "--edge", str(edge),
+                            "--seed", str(seed), "--psf", str(psf), "--snr", str(1e9 if noise_seed else snr)], check=True)
+            if noise_seed:
+                import numpy as np
+                v = np.fromfile(prefix + ".raw", dtype="<u2").astype(np.float64)
+                v += np.random.default_rng(noise_seed).normal(0.0, 12000.0 / snr, v.shape)  # contrast 21000 - 9000
+                np.clip(np.rint(v), 0, 65535).astype("<u2").tofile(prefix + ".raw")
             subprocess.run([tomosinter, "segment", prefix + ".raw", "-o", os.path.join(tmp, "e.h5"), "--csv",
                             os.path.join(tmp, "csv")], check=True, stdout=subprocess.DEVNULL)
             r = compare(prefix, os.path.join(tmp, "csv"))
@@ -76,6 +83,16 @@ def main():
         ("PSF 1.5 SNR 50: centre RMS <= 0.08 voxel", h["centre_rms"] <= 0.08),
         ("PSF 1.5 SNR 50: radius RMS <= 0.04 and |mean| <= 0.02 voxel", h["radius_rms"] <= 0.04 and abs(h["radius_mean"]) <= 0.02),
         ("PSF 1.5 SNR 50: spheres with their centre outside found >= 75 %", h["outside_found"] >= 0.75 * h["outside"]),
+    ]
+    # A fit settled in the wrong basin of its masks: in this noise realisation of a 128^3 PSF 1.5,
+    # SNR 10 packing one sphere stood 0.71 voxel off (centre RMS 0.079; the other three realisations
+    # tried 0.055-0.058) with 2.5x the median centre uncertainty. Refitted from its distance maximum
+    # and its profile fit (refine.cc, the outliers' second look): 0.17 voxel worst, RMS 0.057.
+    w = run(1.5, 10, edge=128, seed=4, noise_seed=2)
+    checks += [
+        ("PSF 1.5 SNR 10, 128^3: every sphere inside found", w["found"] == w["inside"]),
+        ("PSF 1.5 SNR 10, 128^3: no sphere inside off by 0.3 voxel or more", w["centre_max"] < 0.3),
+        ("PSF 1.5 SNR 10, 128^3: centre RMS <= 0.065 voxel", w["centre_rms"] <= 0.065),
     ]
     failed = [name for name, ok in checks if not ok]
     for name in failed:
