@@ -1,6 +1,7 @@
 #include "segmentation/refine.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <numeric>
@@ -433,6 +434,90 @@ std::vector<std::pair<Vec3, double>> FaceStarts(const Candidate& cd, const doubl
   return starts;
 }
 
+// A start for a sphere cut by the faces from the solid it shows: the voxels of solid fraction >= 0.5
+// connected (6-neighbours) to the candidate's centre, within 2 r + 2 of it and outside every
+// neighbour's sphere. Their centroid fixes the centre across the cut faces (exactly, by symmetry, for
+// one face; the distance maximum there can be pulled several voxels sideways by a fat neck), and
+// along each axis the cut moves the centroid inwards by the known moment of the slab of a ball that
+// lies inside: for a trial radius the centre coordinate whose visible part has that centroid is
+// found per axis, and the radius is the one whose visible volume (product of the axes' shares, as
+// InsideShare) matches the component's. Returns false where the candidate's centre is not solid or
+// the component is under a radius-3 ball. An independent 128^3 render (PSF 1.5, noise-free) lost two
+// spheres with their centre 0.4-1.1 voxel inside a face: their distance maxima lay 5.3-6.3 voxels
+// off, out of reach of FaceStarts' line along the face normal.
+template <typename T>
+bool VisibleSolidStart(const Sampler<T>& smp, const Volume<T>& v, const Candidate& cd, const std::vector<Neighbour>& nb,
+                       Vec3* centre, double* radius) {
+  const std::int64_t nx = v.nx(), ny = v.ny(), nz = v.nz();
+  const Vec3 c0 = cd.centre_vox;
+  const double reach = 2.0 * cd.radius_vox + 2.0;
+  auto index = [&](std::int64_t x, std::int64_t y, std::int64_t z) { return x + nx * (y + ny * z); };
+  auto usable = [&](std::int64_t x, std::int64_t y, std::int64_t z) {
+    if (x < 0 || y < 0 || z < 0 || x >= nx || y >= ny || z >= nz) return false;
+    const Vec3 q(static_cast<double>(x), static_cast<double>(y), static_cast<double>(z));
+    if ((q - c0).norm() > reach || smp.Voxel(x, y, z) < 0.5) return false;
+    for (const Neighbour& n : nb)
+      if ((q - n.centre).norm() < n.radius) return false;
+    return true;
+  };
+  const std::int64_t sx = std::llround(c0.x()), sy = std::llround(c0.y()), sz = std::llround(c0.z());
+  if (!usable(sx, sy, sz)) return false;
+  std::unordered_map<std::int64_t, char> seen;
+  std::vector<std::array<std::int64_t, 3>> stack{{sx, sy, sz}};
+  seen[index(sx, sy, sz)] = 1;
+  Vec3 sum = Vec3::Zero();
+  double count = 0.0;
+  while (!stack.empty()) {
+    const auto [x, y, z] = stack.back();
+    stack.pop_back();
+    sum += Vec3(static_cast<double>(x), static_cast<double>(y), static_cast<double>(z));
+    count += 1.0;
+    const std::int64_t d[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+    for (const auto& e : d) {
+      const std::int64_t a = x + e[0], b = y + e[1], c = z + e[2];
+      if (!usable(a, b, c) || !seen.emplace(index(a, b, c), 1).second) continue;
+      stack.push_back({a, b, c});
+    }
+  }
+  if (count < 4.0 / 3.0 * kPi * 27.0) return false;
+  const Vec3 centroid = sum / count;
+  const double extent[3] = {static_cast<double>(nx), static_cast<double>(ny), static_cast<double>(nz)};
+  // Per axis: the slab [lo, hi] of a ball of radius r centred at x (disc areas pi (r^2 - u^2)); its
+  // volume share and centroid.
+  auto slab = [](double x, double r, double lo, double hi, double* share, double* mean) {
+    const double a = std::clamp(lo - x, -r, r), b = std::clamp(hi - x, -r, r);
+    const double vol = r * r * (b - a) - (b * b * b - a * a * a) / 3.0;
+    const double mom = 0.5 * r * r * (b * b - a * a) - 0.25 * (b * b * b * b - a * a * a * a);
+    *share = vol / (4.0 / 3.0 * r * r * r);
+    *mean = vol > 0.0 ? x + mom / vol : x;
+  };
+  auto centre_for = [&](double r, Vec3* c, double* volume) {
+    double share = 1.0;
+    for (int k = 0; k < 3; ++k) {
+      const double lo = -0.5, hi = extent[k] - 0.5;
+      double a = lo - 0.95 * r, b = hi + 0.95 * r, sh = 0.0, mean = 0.0;
+      for (int it = 0; it < 60; ++it) {  // the visible centroid grows with the centre
+        const double m = 0.5 * (a + b);
+        slab(m, r, lo, hi, &sh, &mean);
+        (mean < centroid[k] ? a : b) = m;
+      }
+      (*c)[k] = 0.5 * (a + b);
+      slab((*c)[k], r, lo, hi, &sh, &mean);
+      share *= sh;
+    }
+    *volume = 4.0 / 3.0 * kPi * r * r * r * share;
+  };
+  double best = std::numeric_limits<double>::infinity();
+  for (double r = std::max(3.0, 0.8 * cd.radius_vox); r <= 2.0 * cd.radius_vox + 1.0; r += 0.1) {
+    Vec3 c;
+    double vol = 0.0;
+    centre_for(r, &c, &vol);
+    const double miss = std::abs(vol - count);
+    if (miss < best) best = miss, *centre = c, *radius = r;
+  }
+  return std::isfinite(best);
+}
+
 // Share of a sphere's volume inside the volume's extent, as the product over the axes of the caps'
 // shares (exact for one cut face, a close estimate for edges and corners).
 double InsideShare(const Vec3& c, double r, const double extent[3]) {
@@ -489,6 +574,7 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
   std::size_t n = candidates.size();
   const std::size_t n_candidates = n;
   std::vector<Candidate> cand = candidates;  // with the starts from unexplained solid appended
+
   std::vector<State> st(n);
   for (std::size_t i = 0; i < n; ++i) {
     st[i].centre = candidates[i].centre_vox;
@@ -668,7 +754,14 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
           // contacts per interior sphere; now 48-58 (docs/segmentation.md).
           const double extent[3] = {double(v.nx()), double(v.ny()), double(v.nz())};
           double best = std::numeric_limits<double>::infinity();
-          for (const auto& [start, start_r] : FaceStarts(cand[i], extent)) {
+          std::vector<std::pair<Vec3, double>> starts = FaceStarts(cand[i], extent);
+          if (!starts.empty()) {
+            Vec3 vc;
+            double vr = 0.0;
+            const bool vs = VisibleSolidStart(smp, v, cand[i], nbs[i], &vc, &vr);
+            if (vs) starts.emplace_back(vc, vr);
+          }
+          for (const auto& [start, start_r] : starts) {
             std::vector<Neighbour> nb;
             for (const Neighbour& q : nbs[i])
               if ((q.centre - start).norm() >= start_r) nb.push_back(q);

@@ -74,7 +74,9 @@ TEST(SegmentationBorder, SpheresWithTheirCentreOutsideAreFound) {
   // have their centre outside the volume. Their distance maximum lies inside, several voxels from
   // the centre with a radius several voxels short, beyond the voxel fit's reach from it. Before the
   // starts beyond the face (refine.cc, FaceStarts) 3 of the 19 whose centre lies up to 0.3 R
-  // outside were found here; now 16 (the rest sit in edges and corners). Spheres up to 0.5 R outside
+  // outside were found here; 16 with them, 17 with the start from the visible solid's centroid
+  // (VisibleSolidStart: a distance maximum pulled sideways by a fat neck; the rest sit in edges and
+  // corners). Spheres up to 0.5 R outside
   // are fitted too (30 of 51 at 0.3-0.5 R), their centres extrapolated: median 0.2, worst 2.2 voxels
   // off (flagged touches_border, as every sphere the faces cut). R ~ 10, necks a/R 0.2-0.5, blur 1,
   // SNR 10.
@@ -100,7 +102,7 @@ TEST(SegmentationBorder, SpheresWithTheirCentreOutsideAreFound) {
     if (best < 0.5) ++found;
   }
   ASSERT_GE(outside, 10);
-  EXPECT_GE(found, 0.75 * outside) << found << " of " << outside;
+  EXPECT_GE(found, 0.85 * outside) << found << " of " << outside;
   // False particles: farther than half their radius from every sphere of the packing (a radius-3
   // sliver in an edge, before and now; without the small-and-mostly-outside rule of the face starts
   // two R ~ 5.5 fits of edge pieces beside R ~ 10 spheres were added).
