@@ -688,16 +688,23 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
       for (std::size_t i = n_candidates; i < n; ++i)
         if (!drop[i]) balls[i] = NeighbourBall(st[i].radius, std::max(0.3, data_sigma));
     }
-    // Three rounds: each after the first refits, from its last result, every sphere facing which a
+    // Four rounds: each after the first refits, from its last result, every sphere facing which a
     // neighbour's surface moved by more than kRedoShift in the round before, with the neighbours'
     // latest voxel fits (in dense packings the profile fits the first round models them with are off
     // by a few 0.1 voxel, and about a third of such an error leaks into the sphere's fit). Until
     // 2026-12-22 two rounds and a quarter voxel: a third round at 0.1 voxel took the centre RMS of
     // our R 10 packing at blur 1.5 from 0.048 to 0.036 (SNR 10) and from 0.073 to 0.056 (SNR 5), of
     // an independent PSF 1.5 packing from 0.067 to 0.052, at ~25 % more refinement CPU on those dense
-    // packings and none on the speed benchmark's (its first fits hold).
-    constexpr int kRounds = 3;
-    constexpr double kRedoShift = 0.1;
+    // packings and none on the speed benchmark's (its first fits hold). Then three rounds
+    // at 0.1: a neighbour that moved by less was not followed, and up to a third of 0.1 voxel stayed
+    // in the sphere's fit, which showed as noise (the fits' spread over four noise realisations of an
+    // independent PSF 1.5, SNR 10 packing was 1.57x their own centre sigma). A fourth round at 0.03
+    // took the nine independent 128^3 renders' centre RMS down by 0-13 % (PSF 1.5, SNR 10: 0.0514
+    // -> 0.0495; the four realisations 0.057 -> 0.052 on average), our 63 cases by 1.3 % (geometric
+    // mean), at +13 % refinement CPU there and +2 % on the 512^3 speed benchmark. More rounds or a
+    // smaller shift gained nothing more (5 at 0.02, 6 at 0.01).
+    constexpr int kRounds = 4;
+    constexpr double kRedoShift = 0.03;
     constexpr double kFaceReach = 0.8;
     constexpr int kFaceShells = 5;
     constexpr double kFaceMinShare = 0.2;
@@ -718,6 +725,19 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
       for (const FoundHole& h : found) r->holes.push_back({h.dir, h.a, h.depth, h.z});
       r->pore_grey = levels.pore + pore_f * (levels.solid - levels.pore);
       r->solid_grey = levels.pore + solid_f * (levels.solid - levels.pore);
+    };
+    const auto interior = [&](const RefinedSphere& r) {
+      const Vec3 lo = r.centre_vox - Vec3::Constant(r.radius_vox), hi = r.centre_vox + Vec3::Constant(r.radius_vox);
+      return lo.x() >= -0.5 && lo.y() >= -0.5 && lo.z() >= -0.5 && hi.x() <= v.nx() - 0.5 && hi.y() <= v.ny() - 0.5 &&
+             hi.z() <= v.nz() - 0.5;
+    };
+    // Median over the interior voxel fits of centre sigma x R (about constant for one scan's noise
+    // and blur: the Cramer-Rao bound of a shell goes as 1/R); 0 with fewer than 8 such fits.
+    const auto MedianInteriorQ = [&] {
+      std::vector<double> q;
+      for (std::size_t i = 0; i < n; ++i)
+        if (out[i].valid && ok[i] && interior(out[i])) q.push_back(out[i].centre_sigma_vox * out[i].radius_vox);
+      return q.size() >= 8 ? Median(q) : 0.0;
     };
     for (int round = 0; round < (model ? kRounds : 1); ++round) {
 #pragma omp parallel for schedule(dynamic, 4)
@@ -821,15 +841,7 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
       // moves (0.01-0.09 voxel, a different mask of equal merit) are left alone: taking them made
       // the SNR 50 renders worse (docs/segmentation.md).
       constexpr double kOutlierRatio = 2.0, kOutlierMove = 0.2;
-      const auto interior = [&](const RefinedSphere& r) {
-        const Vec3 lo = r.centre_vox - Vec3::Constant(r.radius_vox), hi = r.centre_vox + Vec3::Constant(r.radius_vox);
-        return lo.x() >= -0.5 && lo.y() >= -0.5 && lo.z() >= -0.5 && hi.x() <= v.nx() - 0.5 && hi.y() <= v.ny() - 0.5 &&
-               hi.z() <= v.nz() - 0.5;
-      };
-      std::vector<double> q;
-      for (std::size_t i = 0; i < n; ++i)
-        if (out[i].valid && ok[i] && interior(out[i])) q.push_back(out[i].centre_sigma_vox * out[i].radius_vox);
-      const double q_max = q.size() >= 8 ? kOutlierRatio * Median(q) : 0.0;
+      const double q_max = kOutlierRatio * MedianInteriorQ();
       std::vector<char> repaired(n, 0);
 #pragma omp parallel for schedule(dynamic, 1)
       for (std::size_t i = 0; i < n; ++i) {
