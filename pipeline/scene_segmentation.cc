@@ -95,6 +95,7 @@ void ReadSegmentationOptions(OptionReader& s, SegmentationOptions* o) {
     t.Get("min_profile_fraction", &r.min_profile_fraction);
     t.Get("markers_per_particle", &r.markers_per_particle);
     t.Get("model_markers", &r.model_markers);
+    t.Get("redo_shift_vox", &r.redo_shift_vox);
   }
   {
     auto& t = s.Table("contacts");
@@ -175,6 +176,7 @@ std::string SegmentationOptionsToml(const SegmentationOptions& o) {
   w.Put("min_profile_fraction", r.min_profile_fraction);
   w.Put("markers_per_particle", r.markers_per_particle);
   w.Put("model_markers", r.model_markers);
+  w.Put("redo_shift_vox", r.redo_shift_vox);
   w.Section("segmentation.contacts");
   w.Put("search_gap_vox", o.contacts.search_gap_vox);
   w.Put("ambiguous_gap_vox", o.contacts.ambiguous_gap_vox);

@@ -82,6 +82,8 @@ void RefineOptions::Check() const {
               "segmentation.refine.min_profile_fraction", min_profile_fraction, "0 < f < 1");
   CheckOption(markers_per_particle >= 0 && markers_per_particle <= 8, "segmentation.refine.markers_per_particle",
               markers_per_particle, "0..8");
+  CheckOption(redo_shift_vox > 0.0 && redo_shift_vox <= 1.0, "segmentation.refine.redo_shift_vox", redo_shift_vox,
+              "in (0, 1] voxel");
 }
 
 void ContactOptions::Check() const {

@@ -96,6 +96,9 @@ struct RefineOptions {
   bool model_markers = false;       // experimental: those deficits are modelled as blurred box holes
                                     // fitted with the sphere (direction, width, depth) instead of
                                     // masked; about even with masking (docs/segmentation.md)
+  double redo_shift_vox = 0.03;     // voxel fit rounds: refit a sphere where a neighbour's surface facing
+                                    // it moved by more; 0.1 (before 2026-12: three rounds at 0.1) is ~7 %
+                                    // faster at 1024^3 with centres up to ~10 % worse (docs/segmentation.md)
   double max_residual_vox = 0.75;   // RMS fit residual above which a sphere is flagged poor fit
   double min_profile_fraction = 0.2;  // fewer inlier profiles (fraction) = poor fit; < 0.5x = rejected
   void Check() const;

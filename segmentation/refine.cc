@@ -689,7 +689,7 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
         if (!drop[i]) balls[i] = NeighbourBall(st[i].radius, std::max(0.3, data_sigma));
     }
     // Four rounds: each after the first refits, from its last result, every sphere facing which a
-    // neighbour's surface moved by more than kRedoShift in the round before, with the neighbours'
+    // neighbour's surface moved by more than kRedoShift (refine.redo_shift_vox) in the round before, with the neighbours'
     // latest voxel fits (in dense packings the profile fits the first round models them with are off
     // by a few 0.1 voxel, and about a third of such an error leaks into the sphere's fit). Until
     // 2026-12-22 two rounds and a quarter voxel: a third round at 0.1 voxel took the centre RMS of
@@ -701,10 +701,11 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
     // independent PSF 1.5, SNR 10 packing was 1.57x their own centre sigma). A fourth round at 0.03
     // took the nine independent 128^3 renders' centre RMS down by 0-13 % (PSF 1.5, SNR 10: 0.0514
     // -> 0.0495; the four realisations 0.057 -> 0.052 on average), our 63 cases by 1.3 % (geometric
-    // mean), at +13 % refinement CPU there and +2 % on the 512^3 speed benchmark. More rounds or a
-    // smaller shift gained nothing more (5 at 0.02, 6 at 0.01).
+    // mean), at +13 % refinement CPU there, +2 % on the 512^3 speed benchmark and +7 % at 1024^3
+    // (22.0 -> 20.2-20.6 Mvoxel/s; 0.05 costs as much). More rounds or a smaller shift gained
+    // nothing more (5 at 0.02, 6 at 0.01).
     constexpr int kRounds = 4;
-    constexpr double kRedoShift = 0.03;
+    const double kRedoShift = o.redo_shift_vox;
     constexpr double kFaceReach = 0.8;
     constexpr int kFaceShells = 5;
     constexpr double kFaceMinShare = 0.2;

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <random>
 
 #include "packing_scene.h"
@@ -220,6 +221,15 @@ TEST(SegmentationNeighbours, MarkerCountIsChecked) {
   EXPECT_THROW(o.Check(), OptionError);
   o.markers_per_particle = 9;
   EXPECT_THROW(o.Check(), OptionError);
+}
+
+TEST(SegmentationNeighbours, RedoShiftIsChecked) {
+  RefineOptions o;
+  EXPECT_NO_THROW(o.Check());
+  for (double bad : {0.0, -0.1, 1.5, std::numeric_limits<double>::quiet_NaN()}) {
+    o.redo_shift_vox = bad;
+    EXPECT_THROW(o.Check(), OptionError) << bad;
+  }
 }
 
 // Noise-free sintered packings (6-10 necks per sphere, two marker holes each): every sphere is found
