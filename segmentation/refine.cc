@@ -441,13 +441,13 @@ std::vector<std::pair<Vec3, double>> FaceStarts(const Candidate& cd, const doubl
 // along each axis the cut moves the centroid inwards by the known moment of the slab of a ball that
 // lies inside: for a trial radius the centre coordinate whose visible part has that centroid is
 // found per axis, and the radius is the one whose visible volume (product of the axes' shares, as
-// InsideShare) matches the component's. Returns false where the candidate's centre is not solid or
-// the component is under a radius-3 ball. An independent 128^3 render (PSF 1.5, noise-free) lost two
+// InsideShare) matches the component's (*component: its voxels). Returns false where the candidate's
+// centre is not solid or the component is under a radius-3 ball. An independent 128^3 render (PSF 1.5, noise-free) lost two
 // spheres with their centre 0.4-1.1 voxel inside a face: their distance maxima lay 5.3-6.3 voxels
 // off, out of reach of FaceStarts' line along the face normal.
 template <typename T>
 bool VisibleSolidStart(const Sampler<T>& smp, const Volume<T>& v, const Candidate& cd, const std::vector<Neighbour>& nb,
-                       Vec3* centre, double* radius) {
+                       Vec3* centre, double* radius, std::vector<Vec3>* component) {
   const std::int64_t nx = v.nx(), ny = v.ny(), nz = v.nz();
   const Vec3 c0 = cd.centre_vox;
   const double reach = 2.0 * cd.radius_vox + 2.0;
@@ -467,10 +467,12 @@ bool VisibleSolidStart(const Sampler<T>& smp, const Volume<T>& v, const Candidat
   seen[index(sx, sy, sz)] = 1;
   Vec3 sum = Vec3::Zero();
   double count = 0.0;
+  component->clear();
   while (!stack.empty()) {
     const auto [x, y, z] = stack.back();
     stack.pop_back();
-    sum += Vec3(static_cast<double>(x), static_cast<double>(y), static_cast<double>(z));
+    component->emplace_back(static_cast<double>(x), static_cast<double>(y), static_cast<double>(z));
+    sum += component->back();
     count += 1.0;
     const std::int64_t d[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
     for (const auto& e : d) {
@@ -776,13 +778,15 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
           const double extent[3] = {double(v.nx()), double(v.ny()), double(v.nz())};
           double best = std::numeric_limits<double>::infinity();
           std::vector<std::pair<Vec3, double>> starts = FaceStarts(cand[i], extent);
+          const std::size_t n_face_starts = starts.size();
+          std::vector<Vec3> component;  // the visible solid of the last start
           if (!starts.empty()) {
             Vec3 vc;
             double vr = 0.0;
-            const bool vs = VisibleSolidStart(smp, v, cand[i], nbs[i], &vc, &vr);
-            if (vs) starts.emplace_back(vc, vr);
+            if (VisibleSolidStart(smp, v, cand[i], nbs[i], &vc, &vr, &component)) starts.emplace_back(vc, vr);
           }
-          for (const auto& [start, start_r] : starts) {
+          for (std::size_t k = 0; k < starts.size(); ++k) {
+            const auto& [start, start_r] = starts[k];
             std::vector<Neighbour> nb;
             for (const Neighbour& q : nbs[i])
               if ((q.centre - start).norm() >= start_r) nb.push_back(q);
@@ -795,6 +799,11 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
             if ((c2 - cand[i].centre_vox).norm() >= r2 ||
                 (InsideShare(c2, r2, extent) < kFaceMinShare && r2 < face_small) || !(cs2 < best))
               continue;
+            if (k >= n_face_starts) {  // from the visible solid: the fit must hold half of it (not a fragment)
+              std::size_t held = 0;
+              for (const Vec3& q : component) held += (q - c2).norm() < r2;
+              if (2 * held < component.size()) continue;
+            }
             best = cs2;
             c = c2, rad = r2, cs = cs2, rsg = rsg2, found = std::move(found2), pore_f = pore2, solid_f = solid2;
             fitted = true;

@@ -34,18 +34,32 @@ def main():
     sys.path.insert(0, scripts)
     from compare_independent import compare
 
+    clean = {}  # noise-free renders by (psf, edge, seed): (temporary directory, prefix)
+
     def run(psf, snr, edge=96, seed=1, noise_seed=None):
-        """With noise_seed, the render is made noise-free and the noise added here from that seed (another
-        realisation of the same packing than the generator's own)."""
+        """With noise_seed, the noise is added here from that seed to a noise-free render of the packing
+        (another realisation than the generator's own; the render is made once)."""
         with tempfile.TemporaryDirectory() as tmp:
             prefix = os.path.join(tmp, "ind")
-            subprocess.run([sys.executable, os.path.join(scripts, "independent_phantom.py"), prefix, "--edge", str(edge),
-                            "--seed", str(seed), "--psf", str(psf), "--snr", str(1e9 if noise_seed else snr)], check=True)
             if noise_seed:
+                import shutil
                 import numpy as np
-                v = np.fromfile(prefix + ".raw", dtype="<u2").astype(np.float64)
+                key = (psf, edge, seed)
+                if key not in clean:
+                    d = tempfile.TemporaryDirectory()
+                    clean[key] = (d, os.path.join(d.name, "clean"))
+                    subprocess.run([sys.executable, os.path.join(scripts, "independent_phantom.py"), clean[key][1],
+                                    "--edge", str(edge), "--seed", str(seed), "--psf", str(psf), "--snr", "1e9"],
+                                   check=True)
+                src = clean[key][1]
+                for suffix in (".raw.json", "_truth.json", "_truth_particles.csv", "_truth_contacts.csv", "_truth_holes.csv"):
+                    shutil.copy(src + suffix, prefix + suffix)
+                v = np.fromfile(src + ".raw", dtype="<u2").astype(np.float64)
                 v += np.random.default_rng(noise_seed).normal(0.0, 12000.0 / snr, v.shape)  # contrast 21000 - 9000
                 np.clip(np.rint(v), 0, 65535).astype("<u2").tofile(prefix + ".raw")
+            else:
+                subprocess.run([sys.executable, os.path.join(scripts, "independent_phantom.py"), prefix, "--edge",
+                                str(edge), "--seed", str(seed), "--psf", str(psf), "--snr", str(snr)], check=True)
             subprocess.run([tomosinter, "segment", prefix + ".raw", "-o", os.path.join(tmp, "e.h5"), "--csv",
                             os.path.join(tmp, "csv")], check=True, stdout=subprocess.DEVNULL)
             r = compare(prefix, os.path.join(tmp, "csv"))
@@ -94,6 +108,11 @@ def main():
         ("PSF 1.5 SNR 10, 128^3: no sphere inside off by 0.3 voxel or more", w["centre_max"] < 0.3),
         ("PSF 1.5 SNR 10, 128^3: centre RMS <= 0.065 voxel", w["centre_rms"] <= 0.065),
     ]
+    # Another realisation: the start from a corner sphere's visible solid (refine.cc, VisibleSolidStart)
+    # fitted an R 4 fragment of it; a fit from that start must now hold half of that solid. 2 false
+    # particles before, 1 now (a corner sphere fitted 5.6 voxels off, counted false and not found).
+    x = run(1.5, 10, edge=128, seed=4, noise_seed=1)
+    checks += [("PSF 1.5 SNR 10, 128^3, second realisation: at most 1 false particle", x["false"] <= 1)]
     failed = [name for name, ok in checks if not ok]
     for name in failed:
         print(f"FAILED: {name}")
