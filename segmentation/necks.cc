@@ -479,11 +479,17 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
     double link_min = 1.0;
     bool inside = true;
     const double t0 = std::max(0.0, a.radius_vox - 2.0 * s), t1 = std::min(d, d - b.radius_vox + 2.0 * s);
+    // Near a face the link may leave the volume away from the plane: samples outside are skipped,
+    // but the link within s + 1 of the plane must be inside.
+    const double plane_reach = s + 1.0;
     for (double t = t0; t <= t1 + 1e-9; t += 0.25) {
       const Vec3 q = a.centre_vox + t * n;
       if (!sampler.Inside(q)) {
-        inside = false;
-        break;
+        if (std::abs(t - x_plane) <= plane_reach) {
+          inside = false;
+          break;
+        }
+        continue;
       }
       link_min = std::min(link_min, sampler.At(q));
     }
@@ -494,12 +500,26 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
     const double z_lo = x_plane - 0.5 * nbins * kBin;
     const Vec3 p0 = a.centre_vox + z_lo * n, p1 = a.centre_vox + (z_lo + nbins * kBin) * n;
     // Cylinder radius 0.75 min(R). Near a face the rings are read from their part inside the volume
-    // (the pair's solid is axisymmetric about the link); the link's bins must lie inside it.
+    // (the pair's solid is axisymmetric about the link). Axial bins whose stretch of the axis leaves
+    // the volume are left out; those within s + 1 of the plane must be inside. Before 2026-12-22 the
+    // whole axial range had to be: on independent 128^3 renders 20 of the 21 necks of a >= 1.5 missed
+    // at PSF 1.5, SNR 10 were pairs with a sphere cut by a face whose axis left the volume 3-6
+    // voxels from the plane (counted as contacts, their necks unmeasured).
     double face = std::numeric_limits<double>::infinity();
     const std::array<double, 3> ext{static_cast<double>(v.nx() - 1), static_cast<double>(v.ny() - 1),
                                     static_cast<double>(v.nz() - 1)};
-    for (const Vec3& e : {p0, p1})
-      for (int ax = 0; ax < 3; ++ax) face = std::min({face, e[ax], ext[ax] - e[ax]});
+    std::vector<char> bin_in(nbins, 1);
+    for (int k = 0; k < nbins; ++k) {
+      double f_k = std::numeric_limits<double>::infinity();
+      for (const Vec3& e : {Vec3(a.centre_vox + (z_lo + k * kBin) * n), Vec3(a.centre_vox + (z_lo + (k + 1) * kBin) * n)})
+        for (int ax = 0; ax < 3; ++ax) f_k = std::min({f_k, e[ax], ext[ax] - e[ax]});
+      if (f_k < 0.0) {
+        bin_in[k] = 0;
+        if (std::abs(z_lo + (k + 0.5) * kBin - x_plane) <= plane_reach) inside = false;
+      } else {
+        face = std::min(face, f_k);
+      }
+    }
     // Voxels within 2.5 sigma + 0.5 of any other sphere are masked out: a common neighbour reaching
     // into the cylinder would read as neck material (false necks between near-touching pairs). The
     // pair's solid is axisymmetric, so each axial bin's area is the sum over rings (width kRing) of
@@ -528,11 +548,13 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
     }
     constexpr double kRing = 0.5, kBorrow = 1.0;
     const double disc = std::floor(0.75 * std::min(a.radius_vox, b.radius_vox) / kRing) * kRing;
-    if (disc < 2.5 || face < 0.0) inside = false;
+    if (disc < 2.5) inside = false;
     const int nrings = std::max(1, static_cast<int>(std::lround(disc / kRing)));
     std::vector<double> fsum(nbins * nrings, 0.0), fcount(nbins * nrings, 0.0);
     std::vector<double> tsum(nbins * nrings, 0.0), t2sum(nbins * nrings, 0.0);  // voxel positions
     std::vector<int> keep(nbins, nrings);
+    for (int k = 0; k < nbins; ++k)
+      if (!bin_in[k]) keep[k] = 0;
     if (inside && disc > face) CutRingsAtTheFaces(a.centre_vox, n, z_lo, kBin, kRing, ext, &keep);
     const Vec3 box_lo = (p0.cwiseMin(p1).array() - disc).max(0.0),
                box_hi = (p0.cwiseMax(p1).array() + disc).min(Eigen::Array3d(ext[0], ext[1], ext[2]));

@@ -212,6 +212,38 @@ TEST(SegmentationNecks, NeckAtTheVolumeFaceIsMeasuredFromItsRings) {
   EXPECT_TRUE(pcs[0].flags & kContactAmbiguous);
 }
 
+TEST(SegmentationNecks, NeckWhoseAxisLeavesTheVolumeIsMeasured) {
+  // A pair along x whose first sphere's centre lies 6 voxels beyond the x = 0 face: the neck's plane
+  // is ~5 voxels inside, but the axial bins reach 3 sigma + 2 beyond it and leave the volume. Those
+  // bins are dropped now (the ones within sigma + 1 of the plane must be inside); before, the whole
+  // range had to be inside and such a pair was a contact without a measured neck (an independent
+  // packing: 20 of 21 missed necks of a >= 1.5 at PSF 1.5, SNR 10).
+  const Shape3 shape = kPairShape;
+  double se = 0.0;
+  int n = 0;
+  for (const double a : {2.5, 3.5, 4.5})
+    for (unsigned seed = 1; seed <= 2; ++seed) {
+      const Triangle t = MakeNeckedPair(Vec3(-6.0, 19.6, 20.3), a);
+      const auto pcs = MeasureContacts(Render(t, shape, seed), t.spheres, kRenderedLevels, kRenderedSigma, ContactOptions{});
+      ASSERT_EQ(pcs.size(), 1u);
+      EXPECT_TRUE(pcs[0].measured) << a;
+      ASSERT_TRUE(pcs[0].flags & kContactNeck) << a << " flags " << pcs[0].flags;
+      se += std::pow(pcs[0].neck_radius_vox - a, 2);
+      ++n;
+    }
+  EXPECT_LT(std::sqrt(se / n), 0.5);  // issue 4: neck radius RMS <= 0.5 voxel
+  // A gap of one voxel there is no neck.
+  Triangle gap;
+  const Vec3 c0(-6.0, 19.6, 20.3), c1 = c0 + Vec3(23.0, 0.0, 0.0);
+  gap.particles.Add(0, c0 * 1e-6, 11e-6);
+  gap.particles.Add(1, c1 * 1e-6, 11e-6);
+  gap.spheres = {{c0, 11.0}, {c1, 11.0}};
+  for (unsigned seed = 1; seed <= 2; ++seed) {
+    const auto pcs = MeasureContacts(Render(gap, shape, seed), gap.spheres, kRenderedLevels, kRenderedSigma, ContactOptions{});
+    for (const auto& pc : pcs) EXPECT_FALSE(pc.flags & kContactNeck) << "gap read as a neck of " << pc.neck_radius_vox;
+  }
+}
+
 TEST(SegmentationNecks, HoleOpeningBesideTheNeckIsMasked) {
   // A 4 x 4 x 6 voxel marker hole drilled 20 degrees off the link opens beside a neck of a = 3.5
   // (the bundled sample's larger hole; seed 003's 8 x 8 x 12 um FIB holes at 2 um voxels). Its
