@@ -1,6 +1,7 @@
 #include "segmentation/necks.h"
 
 #include <cmath>
+#include <initializer_list>
 
 #include <gtest/gtest.h>
 
@@ -81,6 +82,39 @@ Triangle MakeNeckedPair(const Vec3& c0, double a) {
   t.contacts.Add(0, 1, h * 1e-6, a * 1e-6, kContactNeck);
   t.spheres = {{c0, r}, {c1, r}};
   return t;
+}
+
+// Necked pairs (MakeNeckedPair at c0) of each radius, two noise seeds: measured, each a neck, radius
+// RMS <= 0.5 voxel (issue 4).
+void ExpectNecksMeasured(const Vec3& c0, std::initializer_list<double> radii) {
+  double se = 0.0;
+  int n = 0;
+  for (const double a : radii)
+    for (unsigned seed = 1; seed <= 2; ++seed) {
+      const Triangle t = MakeNeckedPair(c0, a);
+      const auto pcs = MeasureContacts(Render(t, kPairShape, seed), t.spheres, kRenderedLevels, kRenderedSigma,
+                                       ContactOptions{});
+      ASSERT_EQ(pcs.size(), 1u);
+      EXPECT_TRUE(pcs[0].measured) << a;
+      ASSERT_TRUE(pcs[0].flags & kContactNeck) << a << " flags " << pcs[0].flags;
+      se += std::pow(pcs[0].neck_radius_vox - a, 2);
+      ++n;
+    }
+  EXPECT_LT(std::sqrt(se / n), 0.5);
+}
+
+// Two spheres R = 11 along x from c0 with a gap of one voxel, two noise seeds: never a neck.
+void ExpectGapIsNoNeck(const Vec3& c0) {
+  Triangle gap;
+  const Vec3 c1 = c0 + Vec3(23.0, 0.0, 0.0);
+  gap.particles.Add(0, c0 * 1e-6, 11e-6);
+  gap.particles.Add(1, c1 * 1e-6, 11e-6);
+  gap.spheres = {{c0, 11.0}, {c1, 11.0}};
+  for (unsigned seed = 1; seed <= 2; ++seed) {
+    const auto pcs = MeasureContacts(Render(gap, kPairShape, seed), gap.spheres, kRenderedLevels, kRenderedSigma,
+                                     ContactOptions{});
+    for (const auto& pc : pcs) EXPECT_FALSE(pc.flags & kContactNeck) << "gap read as a neck of " << pc.neck_radius_vox;
+  }
 }
 
 // The data's edge blur (PSF + partial volume) from the fitted spheres' mean radial profile: solid that
@@ -175,30 +209,8 @@ TEST(SegmentationNecks, NeckAtTheVolumeFaceIsMeasuredFromItsRings) {
   const Shape3 shape = kPairShape;
   const GreyLevels levels = kRenderedLevels;
   const double sigma = kRenderedSigma;
-  double se = 0.0;
-  int n = 0;
-  for (const double a : {3.0, 4.0})
-    for (unsigned seed = 1; seed <= 2; ++seed) {
-      const Triangle t = MakeNeckedPair(Vec3(19.6, 2.0, 19.7), a);
-      const VolumeF32 v = Render(t, shape, seed);
-      const auto pcs = MeasureContacts(v, t.spheres, levels, sigma, ContactOptions{});
-      ASSERT_EQ(pcs.size(), 1u);
-      EXPECT_TRUE(pcs[0].measured) << a;
-      ASSERT_TRUE(pcs[0].flags & kContactNeck) << a << " flags " << pcs[0].flags;
-      se += std::pow(pcs[0].neck_radius_vox - a, 2);
-      ++n;
-    }
-  EXPECT_LT(std::sqrt(se / n), 0.5);  // issue 4: neck radius RMS <= 0.5 voxel
-  // A gap of one voxel at the face is no neck.
-  Triangle gap;
-  const Vec3 c0(19.6, 2.0, 19.7), c1 = c0 + Vec3(23.0, 0.0, 0.0);
-  gap.particles.Add(0, c0 * 1e-6, 11e-6);
-  gap.particles.Add(1, c1 * 1e-6, 11e-6);
-  gap.spheres = {{c0, 11.0}, {c1, 11.0}};
-  for (unsigned seed = 1; seed <= 2; ++seed) {
-    const auto pcs = MeasureContacts(Render(gap, shape, seed), gap.spheres, levels, sigma, ContactOptions{});
-    for (const auto& pc : pcs) EXPECT_FALSE(pc.flags & kContactNeck) << "gap read as a neck of " << pc.neck_radius_vox;
-  }
+  ExpectNecksMeasured(Vec3(19.6, 2.0, 19.7), {3.0, 4.0});
+  ExpectGapIsNoNeck(Vec3(19.6, 2.0, 19.7));  // a gap of one voxel at the face
   // The link itself outside the volume: not measured, and not a neck.
   Triangle out;
   const Vec3 d0(19.6, -1.0, 19.7), d1 = d0 + Vec3(22.0 - 0.41, 0.0, 0.0);
@@ -218,30 +230,8 @@ TEST(SegmentationNecks, NeckWhoseAxisLeavesTheVolumeIsMeasured) {
   // bins are dropped now (the ones within sigma + 1 of the plane must be inside); before, the whole
   // range had to be inside and such a pair was a contact without a measured neck (an independent
   // packing: 20 of 21 missed necks of a >= 1.5 at PSF 1.5, SNR 10).
-  const Shape3 shape = kPairShape;
-  double se = 0.0;
-  int n = 0;
-  for (const double a : {2.5, 3.5, 4.5})
-    for (unsigned seed = 1; seed <= 2; ++seed) {
-      const Triangle t = MakeNeckedPair(Vec3(-6.0, 19.6, 20.3), a);
-      const auto pcs = MeasureContacts(Render(t, shape, seed), t.spheres, kRenderedLevels, kRenderedSigma, ContactOptions{});
-      ASSERT_EQ(pcs.size(), 1u);
-      EXPECT_TRUE(pcs[0].measured) << a;
-      ASSERT_TRUE(pcs[0].flags & kContactNeck) << a << " flags " << pcs[0].flags;
-      se += std::pow(pcs[0].neck_radius_vox - a, 2);
-      ++n;
-    }
-  EXPECT_LT(std::sqrt(se / n), 0.5);  // issue 4: neck radius RMS <= 0.5 voxel
-  // A gap of one voxel there is no neck.
-  Triangle gap;
-  const Vec3 c0(-6.0, 19.6, 20.3), c1 = c0 + Vec3(23.0, 0.0, 0.0);
-  gap.particles.Add(0, c0 * 1e-6, 11e-6);
-  gap.particles.Add(1, c1 * 1e-6, 11e-6);
-  gap.spheres = {{c0, 11.0}, {c1, 11.0}};
-  for (unsigned seed = 1; seed <= 2; ++seed) {
-    const auto pcs = MeasureContacts(Render(gap, shape, seed), gap.spheres, kRenderedLevels, kRenderedSigma, ContactOptions{});
-    for (const auto& pc : pcs) EXPECT_FALSE(pc.flags & kContactNeck) << "gap read as a neck of " << pc.neck_radius_vox;
-  }
+  ExpectNecksMeasured(Vec3(-6.0, 19.6, 20.3), {2.5, 3.5, 4.5});
+  ExpectGapIsNoNeck(Vec3(-6.0, 19.6, 20.3));  // a gap of one voxel there
 }
 
 TEST(SegmentationNecks, HoleOpeningBesideTheNeckIsMasked) {
