@@ -107,6 +107,10 @@ def main():
         ("PSF 1.5 SNR 10, 128^3: every sphere inside found", w["found"] == w["inside"]),
         ("PSF 1.5 SNR 10, 128^3: no sphere inside off by 0.3 voxel or more", w["centre_max"] < 0.3),
         ("PSF 1.5 SNR 10, 128^3: centre RMS <= 0.065 voxel", w["centre_rms"] <= 0.065),
+        # Necks whose axis leaves the volume a few voxels from the plane (a sphere cut by a face) are
+        # measured from the bins inside (necks.cc): 602 of 623 before, 622 of 624 now.
+        ("PSF 1.5 SNR 10, 128^3: neck recall >= 0.99", w["necks_found"] >= 0.99 * w["necks"]),
+        ("PSF 1.5 SNR 10, 128^3: neck precision >= 0.99", w["confirmed_true"] >= 0.99 * w["confirmed"]),
     ]
     # Another realisation: the start from a corner sphere's visible solid (refine.cc, VisibleSolidStart)
     # fitted an R 4 fragment of it; a fit from that start must now hold half of that solid. 2 false
