@@ -948,7 +948,17 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
   double r_max = 0.0;
   for (const auto& r : out)
     if (r.valid) r_max = std::max(r_max, r.radius_vox);
-  CentreGrid grid(std::max(r_max, 1.0));
+  // Two fits that both cross the volume's faces are duplicates closer than kBorderDuplicate (r_i + r_j)
+  // (a neck a/R ~ 0.71 between equal spheres, beyond sintering): pieces of one sphere cut by an edge
+  // or corner, fitted from several candidates (an independent render at SNR 5: three fits of one
+  // edge sphere, 4.8-8.7 voxels from its centre, were its only fits).
+  constexpr double kBorderDuplicate = 0.7;
+  const auto crosses_faces = [&](const RefinedSphere& r) {
+    const Vec3 lo = r.centre_vox - Vec3::Constant(r.radius_vox), hi = r.centre_vox + Vec3::Constant(r.radius_vox);
+    return lo.x() < -0.5 || lo.y() < -0.5 || lo.z() < -0.5 || hi.x() > v.nx() - 0.5 || hi.y() > v.ny() - 0.5 ||
+           hi.z() > v.nz() - 0.5;
+  };
+  CentreGrid grid(std::max(std::max(1.0, 2.0 * kBorderDuplicate) * r_max, 1.0));
   for (std::size_t i = 0; i < n; ++i)
     if (out[i].valid) grid.Add(out[i].centre_vox, i);
   std::vector<std::size_t> partners;
@@ -956,7 +966,10 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
     if (!out[i].valid) continue;
     partners.clear();
     grid.ForNear(out[i].centre_vox, [&](std::size_t j) {
-      if (j > i && (out[i].centre_vox - out[j].centre_vox).norm() < std::max(out[i].radius_vox, out[j].radius_vox))
+      if (j <= i) return;
+      const double d = (out[i].centre_vox - out[j].centre_vox).norm();
+      if (d < std::max(out[i].radius_vox, out[j].radius_vox) ||
+          (d < kBorderDuplicate * (out[i].radius_vox + out[j].radius_vox) && crosses_faces(out[i]) && crosses_faces(out[j])))
         partners.push_back(j);
     });
     std::sort(partners.begin(), partners.end());

@@ -98,6 +98,10 @@ def main():
         ("PSF 1.5 SNR 50: radius RMS <= 0.04 and |mean| <= 0.02 voxel", h["radius_rms"] <= 0.04 and abs(h["radius_mean"]) <= 0.02),
         ("PSF 1.5 SNR 50: spheres with their centre outside found >= 75 %", h["outside_found"] >= 0.75 * h["outside"]),
     ]
+    # The 128^3 renders below are accuracy checks (~70 s in the Release build, ~4x that under the
+    # sanitizers): scripts/test-sanitize (it sets ASAN_OPTIONS) runs the two 96^3 cases above only.
+    if os.environ.get("ASAN_OPTIONS"):
+        report(checks)
     # A fit settled in the wrong basin of its masks: in this noise realisation of a 128^3 PSF 1.5,
     # SNR 10 packing one sphere stood 0.71 voxel off (centre RMS 0.079; the other three realisations
     # tried 0.055-0.058) with 2.5x the median centre uncertainty. Refitted from its distance maximum
@@ -117,6 +121,19 @@ def main():
     # particles before, 1 now (a corner sphere fitted 5.6 voxels off, counted false and not found).
     x = run(1.5, 10, edge=128, seed=4, noise_seed=1)
     checks += [("PSF 1.5 SNR 10, 128^3, second realisation: at most 1 false particle", x["false"] <= 1)]
+    # SNR 5, PSF 1 (the generator's own noise, seed 6): one sphere in an edge was fitted three times
+    # from its candidates, 4.8-8.7 voxels off, none a duplicate of another (refine.cc: two fits that
+    # both cross the faces are duplicates closer than 0.7 (r_i + r_j)): 3 false particles before.
+    y = run(1.0, 5, edge=128, seed=6)
+    checks += [
+        ("PSF 1 SNR 5, 128^3: every sphere inside found", y["found"] == y["inside"]),
+        ("PSF 1 SNR 5, 128^3: at most 2 false particles", y["false"] <= 2),
+    ]
+    report(checks)
+
+
+def report(checks):
+    """Prints the failed checks and exits: 1 if any failed, else 0."""
     failed = [name for name, ok in checks if not ok]
     for name in failed:
         print(f"FAILED: {name}")
