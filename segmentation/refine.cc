@@ -10,6 +10,7 @@
 #include <Eigen/Dense>
 
 #include "core/units.h"
+#include "segmentation/face_starts.h"
 #include "segmentation/sampler.h"
 #include "segmentation/voxel_fit.h"
 
@@ -169,6 +170,10 @@ using refine_detail::Neighbour;
 using refine_detail::NeighbourBall;
 using refine_detail::FoundHole;
 using refine_detail::VoxelFit;
+using refine_detail::CrossesFaces;
+using refine_detail::FaceStarts;
+using refine_detail::InsideShare;
+using refine_detail::VisibleSolidStart;
 
 // Binned aligned edge samples (u = distance from the fitted surface), for the blur estimate.
 struct EdgeBins {
@@ -410,128 +415,6 @@ std::vector<std::vector<Neighbour>> FindNeighbours(const std::vector<State>& st,
   return out;
 }
 
-// Starts for a sphere cut by the volume's faces whose centre may lie outside (a particle at the
-// edge of the field of view). Its distance maximum sits inside, near the face, with the radius of
-// the largest ball the visible part holds: up to ~0.5 R from the centre and ~0.5 R short, beyond
-// the voxel fit's reach from that start. The candidate's ball fixes the sphere's far side along the
-// faces' outward normal n (p = c - r n, at D = r + the gap to the nearest cut face); a sphere whose
-// centre lies t R beyond that face has R = D / (1 - t). Returns (centre, radius) for t = 0.1, 0.25,
-// 0.4; empty where the candidate's ball does not come within 1.5 voxels of any face.
-std::vector<std::pair<Vec3, double>> FaceStarts(const Candidate& cd, const double extent[3]) {
-  Vec3 n = Vec3::Zero();
-  double gap = std::numeric_limits<double>::max();
-  for (int k = 0; k < 3; ++k) {
-    const double lo = cd.centre_vox[k] + 0.5, hi = extent[k] - 0.5 - cd.centre_vox[k];
-    if (lo < cd.radius_vox + 1.5) n[k] -= 1.0, gap = std::min(gap, lo);
-    if (hi < cd.radius_vox + 1.5) n[k] += 1.0, gap = std::min(gap, hi);
-  }
-  std::vector<std::pair<Vec3, double>> starts;
-  if (n.squaredNorm() == 0) return starts;
-  n.normalize();
-  const Vec3 far = cd.centre_vox - cd.radius_vox * n;
-  const double d = cd.radius_vox + std::max(0.0, gap);
-  for (double t : {0.1, 0.25, 0.4}) starts.emplace_back(far + d / (1.0 - t) * n, d / (1.0 - t));
-  return starts;
-}
-
-// A start for a sphere cut by the faces from the solid it shows: the voxels of solid fraction >= 0.5
-// connected (6-neighbours) to the candidate's centre, within 2 r + 2 of it and outside every
-// neighbour's sphere. Their centroid fixes the centre across the cut faces (exactly, by symmetry, for
-// one face; the distance maximum there can be pulled several voxels sideways by a fat neck), and
-// along each axis the cut moves the centroid inwards by the known moment of the slab of a ball that
-// lies inside: for a trial radius the centre coordinate whose visible part has that centroid is
-// found per axis, and the radius is the one whose visible volume (product of the axes' shares, as
-// InsideShare) matches the component's (*component: its voxels). Returns false where the candidate's
-// centre is not solid or the component is under a radius-3 ball. An independent 128^3 render (PSF 1.5, noise-free) lost two
-// spheres with their centre 0.4-1.1 voxel inside a face: their distance maxima lay 5.3-6.3 voxels
-// off, out of reach of FaceStarts' line along the face normal.
-template <typename T>
-bool VisibleSolidStart(const Sampler<T>& smp, const Volume<T>& v, const Candidate& cd, const std::vector<Neighbour>& nb,
-                       Vec3* centre, double* radius, std::vector<Vec3>* component) {
-  const std::int64_t nx = v.nx(), ny = v.ny(), nz = v.nz();
-  const Vec3 c0 = cd.centre_vox;
-  const double reach = 2.0 * cd.radius_vox + 2.0;
-  auto index = [&](std::int64_t x, std::int64_t y, std::int64_t z) { return x + nx * (y + ny * z); };
-  auto usable = [&](std::int64_t x, std::int64_t y, std::int64_t z) {
-    if (x < 0 || y < 0 || z < 0 || x >= nx || y >= ny || z >= nz) return false;
-    const Vec3 q(static_cast<double>(x), static_cast<double>(y), static_cast<double>(z));
-    if ((q - c0).norm() > reach || smp.Voxel(x, y, z) < 0.5) return false;
-    for (const Neighbour& n : nb)
-      if ((q - n.centre).norm() < n.radius) return false;
-    return true;
-  };
-  const std::int64_t sx = std::llround(c0.x()), sy = std::llround(c0.y()), sz = std::llround(c0.z());
-  if (!usable(sx, sy, sz)) return false;
-  std::unordered_map<std::int64_t, char> seen;
-  std::vector<std::array<std::int64_t, 3>> stack{{sx, sy, sz}};
-  seen[index(sx, sy, sz)] = 1;
-  Vec3 sum = Vec3::Zero();
-  double count = 0.0;
-  component->clear();
-  while (!stack.empty()) {
-    const auto [x, y, z] = stack.back();
-    stack.pop_back();
-    component->emplace_back(static_cast<double>(x), static_cast<double>(y), static_cast<double>(z));
-    sum += component->back();
-    count += 1.0;
-    const std::int64_t d[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
-    for (const auto& e : d) {
-      const std::int64_t a = x + e[0], b = y + e[1], c = z + e[2];
-      if (!usable(a, b, c) || !seen.emplace(index(a, b, c), 1).second) continue;
-      stack.push_back({a, b, c});
-    }
-  }
-  if (count < 4.0 / 3.0 * kPi * 27.0) return false;
-  const Vec3 centroid = sum / count;
-  const double extent[3] = {static_cast<double>(nx), static_cast<double>(ny), static_cast<double>(nz)};
-  // Per axis: the slab [lo, hi] of a ball of radius r centred at x (disc areas pi (r^2 - u^2)); its
-  // volume share and centroid.
-  auto slab = [](double x, double r, double lo, double hi, double* share, double* mean) {
-    const double a = std::clamp(lo - x, -r, r), b = std::clamp(hi - x, -r, r);
-    const double vol = r * r * (b - a) - (b * b * b - a * a * a) / 3.0;
-    const double mom = 0.5 * r * r * (b * b - a * a) - 0.25 * (b * b * b * b - a * a * a * a);
-    *share = vol / (4.0 / 3.0 * r * r * r);
-    *mean = vol > 0.0 ? x + mom / vol : x;
-  };
-  auto centre_for = [&](double r, Vec3* c, double* volume) {
-    double share = 1.0;
-    for (int k = 0; k < 3; ++k) {
-      const double lo = -0.5, hi = extent[k] - 0.5;
-      double a = lo - 0.95 * r, b = hi + 0.95 * r, sh = 0.0, mean = 0.0;
-      for (int it = 0; it < 60; ++it) {  // the visible centroid grows with the centre
-        const double m = 0.5 * (a + b);
-        slab(m, r, lo, hi, &sh, &mean);
-        (mean < centroid[k] ? a : b) = m;
-      }
-      (*c)[k] = 0.5 * (a + b);
-      slab((*c)[k], r, lo, hi, &sh, &mean);
-      share *= sh;
-    }
-    *volume = 4.0 / 3.0 * kPi * r * r * r * share;
-  };
-  double best = std::numeric_limits<double>::infinity();
-  for (double r = std::max(3.0, 0.8 * cd.radius_vox); r <= 2.0 * cd.radius_vox + 1.0; r += 0.1) {
-    Vec3 c;
-    double vol = 0.0;
-    centre_for(r, &c, &vol);
-    const double miss = std::abs(vol - count);
-    if (miss < best) best = miss, *centre = c, *radius = r;
-  }
-  return std::isfinite(best);
-}
-
-// Share of a sphere's volume inside the volume's extent, as the product over the axes of the caps'
-// shares (exact for one cut face, a close estimate for edges and corners).
-double InsideShare(const Vec3& c, double r, const double extent[3]) {
-  auto cap = [r](double h) {  // share of the sphere within h of its far side, h in [0, 2r]
-    h = std::clamp(h, 0.0, 2.0 * r);
-    return h * h * (3.0 * r - h) / (4.0 * r * r * r);
-  };
-  double share = 1.0;
-  for (int k = 0; k < 3; ++k) share *= cap(r + c[k] + 0.5) + cap(r + extent[k] - 0.5 - c[k]) - 1.0;
-  return share;
-}
-
 }  // namespace
 
 double FitErfWidth(const std::vector<double>& us, const std::vector<double>& fs, double fallback) {
@@ -576,7 +459,6 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
   std::size_t n = candidates.size();
   const std::size_t n_candidates = n;
   std::vector<Candidate> cand = candidates;  // with the starts from unexplained solid appended
-
   std::vector<State> st(n);
   for (std::size_t i = 0; i < n; ++i) {
     st[i].centre = candidates[i].centre_vox;
@@ -691,8 +573,8 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
         if (!drop[i]) balls[i] = NeighbourBall(st[i].radius, std::max(0.3, data_sigma));
     }
     // Four rounds: each after the first refits, from its last result, every sphere facing which a
-    // neighbour's surface moved by more than kRedoShift (refine.redo_shift_vox) in the round before, with the neighbours'
-    // latest voxel fits (in dense packings the profile fits the first round models them with are off
+    // neighbour's surface moved by more than kRedoShift (refine.redo_shift_vox) in the round before,
+    // with the neighbours' latest voxel fits (in dense packings the profile fits the first round models them with are off
     // by a few 0.1 voxel, and about a third of such an error leaks into the sphere's fit). Until
     // 2026-12-22 two rounds and a quarter voxel: a third round at 0.1 voxel took the centre RMS of
     // our R 10 packing at blur 1.5 from 0.048 to 0.036 (SNR 10) and from 0.073 to 0.056 (SNR 5), of
@@ -729,11 +611,7 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
       r->pore_grey = levels.pore + pore_f * (levels.solid - levels.pore);
       r->solid_grey = levels.pore + solid_f * (levels.solid - levels.pore);
     };
-    const auto interior = [&](const RefinedSphere& r) {
-      const Vec3 lo = r.centre_vox - Vec3::Constant(r.radius_vox), hi = r.centre_vox + Vec3::Constant(r.radius_vox);
-      return lo.x() >= -0.5 && lo.y() >= -0.5 && lo.z() >= -0.5 && hi.x() <= v.nx() - 0.5 && hi.y() <= v.ny() - 0.5 &&
-             hi.z() <= v.nz() - 0.5;
-    };
+    const auto interior = [&](const RefinedSphere& r) { return !CrossesFaces(v, r.centre_vox, r.radius_vox); };
     // Median over the interior voxel fits of centre sigma x R (about constant for one scan's noise
     // and blur: the Cramer-Rao bound of a shell goes as 1/R); 0 with fewer than 8 such fits.
     const auto MedianInteriorQ = [&] {
@@ -905,10 +783,7 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
       if (!out[i].valid) continue;
       RefinedSphere& r = out[i];
       if (ok[i] && st[i].weak) {
-        const Vec3 lo = r.centre_vox - Vec3::Constant(r.radius_vox), hi = r.centre_vox + Vec3::Constant(r.radius_vox);
-        if (lo.x() < -0.5 || lo.y() < -0.5 || lo.z() < -0.5 || hi.x() > v.nx() - 0.5 || hi.y() > v.ny() - 0.5 ||
-            hi.z() > v.nz() - 0.5)
-          r.flags |= kParticleTouchesBorder;
+        if (CrossesFaces(v, r.centre_vox, r.radius_vox)) r.flags |= kParticleTouchesBorder;
       } else if (!ok[i] && st[i].weak) {
         r.valid = false;  // too few profiles and no voxel fit: no sphere found here
       }
@@ -953,12 +828,8 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
   // or corner, fitted from several candidates (an independent render at SNR 5: three fits of one
   // edge sphere, 4.8-8.7 voxels from its centre, were its only fits).
   constexpr double kBorderDuplicate = 0.7;
-  const auto crosses_faces = [&](const RefinedSphere& r) {
-    const Vec3 lo = r.centre_vox - Vec3::Constant(r.radius_vox), hi = r.centre_vox + Vec3::Constant(r.radius_vox);
-    return lo.x() < -0.5 || lo.y() < -0.5 || lo.z() < -0.5 || hi.x() > v.nx() - 0.5 || hi.y() > v.ny() - 0.5 ||
-           hi.z() > v.nz() - 0.5;
-  };
-  CentreGrid grid(std::max(std::max(1.0, 2.0 * kBorderDuplicate) * r_max, 1.0));
+  const auto crosses_faces = [&](const RefinedSphere& r) { return CrossesFaces(v, r.centre_vox, r.radius_vox); };
+  CentreGrid grid(std::max(1.0, 2.0 * kBorderDuplicate * r_max));  // cells hold every pair either rule takes
   for (std::size_t i = 0; i < n; ++i)
     if (out[i].valid) grid.Add(out[i].centre_vox, i);
   std::vector<std::size_t> partners;

@@ -75,8 +75,8 @@ struct RefineStats {
   std::int64_t profiles_used = 0;
   std::int64_t rejected = 0;     // candidates without an acceptable sphere
   std::int64_t from_unexplained_solid = 0;  // spheres found from solid no candidate's sphere explains (appended)
-  bool unexplained_search_given_up = false;
-  std::int64_t outliers_refitted = 0;  // fits over twice the median uncertainty replaced by a refit from another start  // over 2 % of the 2x2x2 blocks unexplained solid: not searched
+  bool unexplained_search_given_up = false;  // over 2 % of the 2x2x2 blocks unexplained solid: not searched
+  std::int64_t outliers_refitted = 0;  // fits over twice the median uncertainty replaced from another start
   bool stopped = false;          // the progress callback asked to stop (results of the last pass)
 };
 

@@ -1,6 +1,6 @@
 // The final stage of sphere refinement (RefineSpheres, refine.h): a Gauss-Newton fit of the exact
 // blurred-ball model to each sphere's shell voxels, the touching neighbours masked or modelled
-// (RefineOptions::model_neighbours). Internal to segmentation: only refine.cc (and its test) includes it.
+// (RefineOptions::model_neighbours). Internal to segmentation: refine.cc, face_starts.h and their tests.
 #pragma once
 
 #include <algorithm>

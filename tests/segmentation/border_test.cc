@@ -73,7 +73,7 @@ TEST(SegmentationBorder, SpheresWithTheirCentreOutsideAreFound) {
   // A window cut from a larger packing (the field of view inside the sample): spheres along the faces
   // have their centre outside the volume. Their distance maximum lies inside, several voxels from
   // the centre with a radius several voxels short, beyond the voxel fit's reach from it. Before the
-  // starts beyond the face (refine.cc, FaceStarts) 3 of the 19 whose centre lies up to 0.3 R
+  // starts beyond the face (face_starts.cc, FaceStarts) 3 of the 19 whose centre lies up to 0.3 R
   // outside were found here; 16 with them, 17 with the start from the visible solid's centroid
   // (VisibleSolidStart: a distance maximum pulled sideways by a fat neck; the rest sit in edges and
   // corners). Spheres up to 0.5 R outside

@@ -71,7 +71,7 @@ def main():
         ("every sphere inside found", r["found"] == r["inside"]),
         ("face-cut spheres found >= 95 %", r["cut_found"] >= 0.95 * r["cut"]),
         # Spheres whose centre lies up to 0.3 R outside: 14 of 33 found before the starts beyond the
-        # face (refine.cc, FaceStarts), 29 now; the rest are corners with 10-25 % of the sphere inside.
+        # face (face_starts.cc, FaceStarts), 29 now; the rest are corners with 10-25 % of the sphere inside.
         ("spheres with their centre outside found >= 75 %", r["outside_found"] >= 0.75 * r["outside"]),
         ("at most 1 false particle", r["false"] <= 1),
         ("centre RMS <= 0.05 voxel", r["centre_rms"] <= 0.05),
@@ -116,7 +116,7 @@ def main():
         ("PSF 1.5 SNR 10, 128^3: neck recall >= 0.99", w["necks_found"] >= 0.99 * w["necks"]),
         ("PSF 1.5 SNR 10, 128^3: neck precision >= 0.99", w["confirmed_true"] >= 0.99 * w["confirmed"]),
     ]
-    # Another realisation: the start from a corner sphere's visible solid (refine.cc, VisibleSolidStart)
+    # Another realisation: the start from a corner sphere's visible solid (face_starts.cc, VisibleSolidStart)
     # fitted an R 4 fragment of it; a fit from that start must now hold half of that solid. 2 false
     # particles before, 1 now (a corner sphere fitted 5.6 voxels off, counted false and not found).
     x = run(1.5, 10, edge=128, seed=4, noise_seed=1)
