@@ -12,6 +12,7 @@ void ContactSet::clear() {
   neck_radius_m.clear();
   flags.clear();
   evidence.clear();
+  probability.clear();
 }
 
 void ContactSet::reserve(std::int64_t n) {
@@ -31,6 +32,7 @@ std::int64_t ContactSet::Add(ParticleId pi, ParticleId pj, double overlap, doubl
   neck_radius_m.push_back(neck);
   flags.push_back(f);
   if (!evidence.empty()) evidence.push_back(std::numeric_limits<double>::quiet_NaN());
+  if (!probability.empty()) probability.push_back(std::numeric_limits<double>::quiet_NaN());
   return size() - 1;
 }
 

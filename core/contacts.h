@@ -28,6 +28,11 @@ class ContactSet {
   // (segmentation/necks.h; >= 6 is strong evidence for a neck, < 0 favours a gap; NaN where the link
   // was not measured). Empty, or one entry per contact (Add appends NaN when it is not empty).
   std::vector<double> evidence;
+  // Segmentation: the weight of each contact in the coordination number (ComputeCoordination). For an
+  // ambiguous pair, the probability that its spheres overlap, P(h > 0), from the fitted overlap and
+  // its standard error (segmentation/necks.h); 1 for a counted contact. Empty (ambiguous pairs weigh
+  // 0), or one entry per contact (Add appends NaN when it is not empty: weight 0 if ambiguous).
+  std::vector<double> probability;
 };
 
 }  // namespace tomosinter

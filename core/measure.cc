@@ -139,26 +139,43 @@ double SolidFractionInBox(const ParticleSet& p, const Box3& box, double spacing)
 Coordination ComputeCoordination(const ParticleSet& p, const ContactSet& c, double border_m) {
   Coordination out;
   if (p.empty()) return out;
-  std::vector<int> count(p.size(), 0);
+  const bool weighted = c.probability.size() == static_cast<std::size_t>(c.size());
+  std::vector<double> count(p.size(), 0.0), confirmed(p.size(), 0.0);
   for (std::int64_t k = 0; k < c.size(); ++k) {
-    if (c.flags[k] & (kContactAmbiguous | kContactWall)) continue;
-    const auto a = p.IndexOf(c.i[k]), b = p.IndexOf(c.j[k]);
-    if (a >= 0) ++count[a];
-    if (b >= 0) ++count[b];
+    if (c.flags[k] & kContactWall) continue;
+    const bool ambiguous = c.flags[k] & kContactAmbiguous;
+    double w = 1.0;
+    if (ambiguous) {
+      const double pk = weighted ? c.probability[k] : 0.0;
+      w = std::isfinite(pk) ? std::clamp(pk, 0.0, 1.0) : 0.0;
+      ++out.num_ambiguous;
+      out.ambiguous_weight += w;
+    }
+    for (const auto id : {c.i[k], c.j[k]}) {
+      const auto a = p.IndexOf(id);
+      if (a < 0) continue;
+      count[a] += w;
+      if (!ambiguous) confirmed[a] += 1.0;
+    }
   }
   Vec3 lo = p.position_m[0], hi = p.position_m[0];
   for (const auto& x : p.position_m) { lo = lo.cwiseMin(x); hi = hi.cwiseMax(x); }
-  double sum = 0, sum_in = 0;
+  double sum = 0, sum_in = 0, sum_c = 0, sum_c_in = 0;
   for (std::int64_t k = 0; k < p.size(); ++k) {
     sum += count[k];
+    sum_c += confirmed[k];
     const Vec3& x = p.position_m[k];
     if (((x - lo).array() >= border_m).all() && ((hi - x).array() >= border_m).all()) {
       sum_in += count[k];
+      sum_c_in += confirmed[k];
       ++out.num_interior;
     }
   }
-  out.all = sum / static_cast<double>(p.size());
-  out.interior = out.num_interior > 0 ? sum_in / static_cast<double>(out.num_interior) : 0.0;
+  const double np = static_cast<double>(p.size()), ni = static_cast<double>(out.num_interior);
+  out.all = sum / np;
+  out.all_confirmed = sum_c / np;
+  out.interior = out.num_interior > 0 ? sum_in / ni : 0.0;
+  out.interior_confirmed = out.num_interior > 0 ? sum_c_in / ni : 0.0;
   return out;
 }
 

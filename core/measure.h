@@ -46,11 +46,18 @@ ContactSet FindGeometricContacts(const ParticleSet& p, double gap_tolerance_m);
 double IntersectionCircleRadius(double r1, double r2, double d);
 
 // Coordination numbers: mean contacts per particle over all particles, and over interior particles
-// (centre at least `border_m` inside the bounding box of all centres). Ambiguous contacts are excluded.
+// (centre at least `border_m` inside the bounding box of all centres). Wall contacts are excluded. An
+// ambiguous contact counts with its weight c.probability[k] (the probability that the pair is in
+// contact; 0 when c.probability is empty or the entry is not finite), so `all` and `interior` are
+// expected values; `*_confirmed` leave every ambiguous contact out (a lower bound).
 struct Coordination {
   double all = 0.0;
   double interior = 0.0;
+  double all_confirmed = 0.0;
+  double interior_confirmed = 0.0;
   std::int64_t num_interior = 0;
+  std::int64_t num_ambiguous = 0;  // ambiguous contacts
+  double ambiguous_weight = 0.0;   // the sum of their weights (the number of them expected in contact)
 };
 Coordination ComputeCoordination(const ParticleSet& p, const ContactSet& c, double border_m);
 

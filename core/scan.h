@@ -34,6 +34,10 @@ struct Scan {
   double density_particles = std::numeric_limits<double>::quiet_NaN(); // from the sphere set
   double coordination_all = std::numeric_limits<double>::quiet_NaN();
   double coordination_interior = std::numeric_limits<double>::quiet_NaN();
+  // The same without the ambiguous pairs (the coordination above counts each with its contact
+  // probability, ContactSet::probability): lower bounds.
+  double coordination_all_confirmed = std::numeric_limits<double>::quiet_NaN();
+  double coordination_interior_confirmed = std::numeric_limits<double>::quiet_NaN();
 };
 
 // Scans ordered by time.

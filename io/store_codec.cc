@@ -106,7 +106,7 @@ ParticleSet ReadParticles(hid_t g) {
 void WriteContacts(hid_t g, const ContactSet& c) {
   const std::size_t n = c.i.size();
   if (c.j.size() != n || c.overlap_m.size() != n || c.neck_radius_m.size() != n || c.flags.size() != n ||
-      (!c.evidence.empty() && c.evidence.size() != n)) {
+      (!c.evidence.empty() && c.evidence.size() != n) || (!c.probability.empty() && c.probability.size() != n)) {
     throw InputError(h5::FileName(g) + ": contact arrays differ in length; not written");
   }
   Column(g, "i", c.i, "");
@@ -118,6 +118,10 @@ void WriteContacts(hid_t g, const ContactSet& c) {
   if (!c.evidence.empty()) {
     Column(g, "evidence", c.evidence, "");
     columns.push_back("evidence");
+  }
+  if (!c.probability.empty()) {
+    Column(g, "probability", c.probability, "");
+    columns.push_back("probability");
   }
   h5::WriteAttribute(g, "columns", columns);
   h5::WriteAttribute(g, "count", static_cast<std::int64_t>(n));
@@ -132,6 +136,7 @@ ContactSet ReadContacts(hid_t g) {
   c.neck_radius_m = ReadColumn<double>(g, "neck_radius", n);
   c.flags = ReadColumn<std::uint32_t>(g, "flags", n);
   if (h5::Exists(g, "evidence")) c.evidence = ReadColumn<double>(g, "evidence", n);  // optional (schema 1.x)
+  if (h5::Exists(g, "probability")) c.probability = ReadColumn<double>(g, "probability", n);  // optional
   return c;
 }
 
@@ -185,6 +190,8 @@ void WriteScanGroup(hid_t g, const Scan& s) {
   h5::WriteAttribute(g, "density_particles", s.density_particles);
   h5::WriteAttribute(g, "coordination_all", s.coordination_all);
   h5::WriteAttribute(g, "coordination_interior", s.coordination_interior);
+  h5::WriteAttribute(g, "coordination_all_confirmed", s.coordination_all_confirmed);
+  h5::WriteAttribute(g, "coordination_interior_confirmed", s.coordination_interior_confirmed);
   for (const char* sub : {"particles", "contacts", "markers"}) h5::DeleteIfExists(g, sub);
   WriteParticles(h5::RequireGroup(g, "particles").get(), s.particles);
   WriteContacts(h5::RequireGroup(g, "contacts").get(), s.contacts);
@@ -214,6 +221,8 @@ Scan ReadScanGroup(hid_t g) {
   s.density_particles = AttrOr(g, "density_particles", nan);
   s.coordination_all = AttrOr(g, "coordination_all", nan);
   s.coordination_interior = AttrOr(g, "coordination_interior", nan);
+  s.coordination_all_confirmed = AttrOr(g, "coordination_all_confirmed", nan);  // optional (from 2026-12-22)
+  s.coordination_interior_confirmed = AttrOr(g, "coordination_interior_confirmed", nan);
   if (h5::Exists(g, "particles")) s.particles = ReadParticles(h5::OpenGroup(g, "particles").get());
   if (h5::Exists(g, "contacts")) s.contacts = ReadContacts(h5::OpenGroup(g, "contacts").get());
   if (h5::Exists(g, "markers")) s.markers = ReadMarkers(h5::OpenGroup(g, "markers").get());

@@ -50,7 +50,7 @@ void AddSegmentCommand(CLI::App& app, const GlobalFlags& flags, Action* action) 
       std::string options_toml;
       std::ostringstream scans_csv;
       scans_csv << "scan,time,density,density_particles,coordination,coordination_interior,n_particles,"
-                   "n_contacts\n";
+                   "n_contacts,coordination_confirmed,coordination_interior_confirmed,n_ambiguous\n";
       Curve density{"relative_density", "1", {}, {}, {}};
       Curve density_p{"relative_density_particles", "1", {}, {}, {}};
       Curve coord{"coordination", "1", {}, {}, {}};
@@ -75,7 +75,8 @@ void AddSegmentCommand(CLI::App& app, const GlobalFlags& flags, Action* action) 
         scans_csv << k << ',' << Fmt(sc.info.time_s) << ',' << Fmt(sc.density_voxels) << ','
                   << Fmt(sc.density_particles) << ',' << Fmt(sc.coordination_all) << ','
                   << Fmt(sc.coordination_interior) << ',' << sc.particles.size() << ','
-                  << sc.contacts.size() << '\n';
+                  << sc.contacts.size() << ',' << Fmt(sc.coordination_all_confirmed) << ','
+                  << Fmt(sc.coordination_interior_confirmed) << ',' << s.summary.num_ambiguous << '\n';
         density.Add(sc.info.time_s, sc.density_voxels);
         density_p.Add(sc.info.time_s, sc.density_particles);
         coord.Add(sc.info.time_s, sc.coordination_all);
@@ -88,12 +89,15 @@ void AddSegmentCommand(CLI::App& app, const GlobalFlags& flags, Action* action) 
         }
         if (!flags.quiet) {
           reporter.Finish();
-          // Ambiguous pairs (a gap or neck the data cannot decide) are in contacts.csv but not in Z.
+          // Ambiguous pairs (a gap or neck the data cannot decide) are in contacts.csv; Z counts each
+          // with its contact probability, Z_confirmed leaves them out.
           const auto ambiguous = static_cast<long long>(s.summary.num_ambiguous);
-          std::fprintf(stderr, "scan %zu: %lld particles, %lld contacts (+%lld ambiguous, not in Z), density %.4f, Z %.2f\n",
+          std::fprintf(stderr,
+                       "scan %zu: %lld particles, %lld contacts (+%lld ambiguous), density %.4f, Z %.2f "
+                       "(%.2f without the ambiguous pairs)\n",
                        k, static_cast<long long>(sc.particles.size()),
                        static_cast<long long>(sc.contacts.size()) - ambiguous, ambiguous, sc.density_voxels,
-                       sc.coordination_all);
+                       sc.coordination_all, sc.coordination_all_confirmed);
         }
         // Warnings (clipped data, too few pore voxels, no two-phase contrast, ...) also when quiet:
         // they say where the numbers above are not to be trusted.

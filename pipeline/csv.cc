@@ -195,12 +195,13 @@ std::string ParticlesCsv(const ParticleSet& p, double vox, const Vec3& origin_m)
 
 std::string ContactsCsv(const ContactSet& c) {
   std::ostringstream os;
-  const bool ev = !c.evidence.empty();
-  os << "i,j,overlap,neck_radius,flags" << (ev ? ",evidence" : "") << "\n";
+  const bool ev = !c.evidence.empty(), pr = !c.probability.empty();
+  os << "i,j,overlap,neck_radius,flags" << (ev ? ",evidence" : "") << (pr ? ",probability" : "") << "\n";
   for (std::int64_t k = 0; k < c.size(); ++k) {
     os << c.i[k] << ',' << c.j[k] << ',' << Fmt(c.overlap_m[k]) << ',' << Fmt(c.neck_radius_m[k]) << ','
        << c.flags[k];
     if (ev) os << ',' << Fmt(c.evidence[k]);
+    if (pr) os << ',' << Fmt(c.probability[k]);
     os << '\n';
   }
   return os.str();

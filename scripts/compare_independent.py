@@ -14,8 +14,10 @@ Counted as issue 4 counts them (voxel units):
   (those nearer a face, whose link leaves the volume, are counted apart): recall (confirmed, flag 2 without 1),
   ambiguous, neck radius error RMS and mean; precision over the confirmed necks between matched
   spheres (a truth pair with any overlap counts);
-- Z_in: over the matched spheres fully inside, the non-ambiguous segmented contacts against the
-  truth contacts (overlap > 0) of the same spheres, partners outside the volume included;
+- Z_in: over the matched spheres fully inside, the segmented contacts against the truth contacts
+  (overlap > 0) of the same spheres, partners outside the volume included; an ambiguous pair counts
+  with its contact probability (contacts.csv `probability`, as the scan's own coordination counts
+  it), and Z_in confirmed leaves the ambiguous pairs out;
 - density: the scan's grey-level density against the phantom's whole-volume solid fraction.
 Needs only numpy.
 """
@@ -59,10 +61,13 @@ def compare(prefix, csv_dir):
                 ce.append(d[j])
                 re.append(S["r_vox"][j] - T["r"][i])
     false = sum(1 for j in range(len(sx)) if np.min(np.linalg.norm(tx - sx[j], axis=1)) >= 0.5 * S["r_vox"][j])
-    seg = {}
+    seg, weight = {}, {}
     if sc:
-        for i, j, a, f in zip(sc["i"], sc["j"], sc["neck_radius"], sc["flags"]):
-            seg[(min(int(i), int(j)), max(int(i), int(j)))] = (a / 1e-6, int(f))
+        prob = sc["probability"] if "probability" in sc else np.zeros(len(sc["i"]))
+        for i, j, a, f, p in zip(sc["i"], sc["j"], sc["neck_radius"], sc["flags"], prob):
+            key = (min(int(i), int(j)), max(int(i), int(j)))
+            seg[key] = (a / 1e-6, int(f))
+            weight[key] = (float(p) if np.isfinite(p) else 0.0) if int(f) & 1 else 1.0
     matched_ids = set(t2s.values())
     hit = total = ambiguous = at_faces = 0
     neck_err = []
@@ -87,15 +92,16 @@ def compare(prefix, csv_dir):
                    if o > 0 and int(i) in t2s and int(j) in t2s}
     confirmed = [k for k, (a, f) in seg.items() if f & 2 and not f & 1 and k[0] in matched_ids and k[1] in matched_ids]
     true_necks = sum(1 for k in confirmed if k in truth_pairs)
-    t_count, s_count = {}, {}
+    t_count, s_count, w_count = {}, {}, {}
     for i, j, o in zip(tc["i"], tc["j"], tc["overlap"]):
         if o > 0:
             t_count[int(i)] = t_count.get(int(i), 0) + 1
             t_count[int(j)] = t_count.get(int(j), 0) + 1
     for (i, j), (a, f) in seg.items():
-        if not f & 1:
-            s_count[i] = s_count.get(i, 0) + 1
-            s_count[j] = s_count.get(j, 0) + 1
+        for e in (i, j):
+            if not f & 1:
+                s_count[e] = s_count.get(e, 0) + 1
+            w_count[e] = w_count.get(e, 0) + weight[(i, j)]
     ids = [t for t in t2s if inside[t]]
     rms = lambda e: float(np.sqrt(np.mean(np.square(e)))) if len(e) else float("nan")
     return {
@@ -107,7 +113,8 @@ def compare(prefix, csv_dir):
         "necks": total, "necks_found": hit, "necks_ambiguous": ambiguous, "necks_at_faces": at_faces,
         "neck_rms": rms(neck_err), "neck_mean": float(np.mean(neck_err)) if neck_err else float("nan"),
         "confirmed": len(confirmed), "confirmed_true": true_necks,
-        "z_in": float(np.mean([s_count.get(t2s[t], 0) for t in ids])) if ids else float("nan"),
+        "z_in": float(np.mean([w_count.get(t2s[t], 0) for t in ids])) if ids else float("nan"),
+        "z_in_confirmed": float(np.mean([s_count.get(t2s[t], 0) for t in ids])) if ids else float("nan"),
         "z_in_truth": float(np.mean([t_count.get(t, 0) for t in ids])) if ids else float("nan"),
         "density": float(scans["density"][0]) if scans else float("nan"),
         "density_truth": truth["density_volume"],
@@ -125,7 +132,7 @@ def main():
     print(f"necks a >= 1.5: {r['necks_found']}/{r['necks']} confirmed, {r['necks_ambiguous']} ambiguous "
           f"({r['necks_at_faces']} more at the faces, not counted); "
           f"precision {r['confirmed_true']}/{r['confirmed']}; neck radius RMS {r['neck_rms']:.3f} (mean {r['neck_mean']:+.3f}) voxel")
-    print(f"Z_in {r['z_in']:.3f} (truth {r['z_in_truth']:.3f}); density {r['density']:.4f} (truth {r['density_truth']:.4f})")
+    print(f"Z_in {r['z_in']:.3f} (truth {r['z_in_truth']:.3f}; confirmed only {r['z_in_confirmed']:.3f}); density {r['density']:.4f} (truth {r['density_truth']:.4f})")
 
 
 if __name__ == "__main__":

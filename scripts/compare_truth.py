@@ -15,8 +15,9 @@ truth has 1.4 is a real contact). Pairs flagged ambiguous (flag 1) count neither
 reported in their own column.
 Coordination: Z / Z_truth are the files' all-particle figures (the truth counts every contact of
 every particle, also those outside the volume, which a scan cannot see); Z_in / Z_in_truth count,
-for the truth spheres fully inside the volume and matched, the segmented non-ambiguous contacts and
-the truth contacts of the same spheres (the same particles on both sides).
+for the truth spheres fully inside the volume and matched, the segmented contacts (an ambiguous pair
+with its contact probability, the `probability` column, as ComputeCoordination counts it) and the
+truth contacts of the same spheres (the same particles on both sides).
 Marker holes (when the segmentation reports them, refine.markers_per_particle > 0): over the matched
 truth spheres fully inside, a truth hole (body direction turned by the truth orientation) is found
 when a reported hole of its sphere lies within 10 degrees; `markers` found/truth, `marker_deg` the
@@ -119,15 +120,16 @@ def main(series_path, experiment_path):
             # Issue 4 counts necks of radius >= 1.5 voxel; pairs flagged ambiguous (flag 1) count
             # neither way and are reported in their own column.
             seg_necks, ambiguous = {}, 0
-            seg_count = {}  # non-ambiguous contacts per segmented id (what ComputeCoordination counts)
-            for i, j, a, f in zip(sc["i"], sc["j"], sc["neck_radius"], sc["flags"]):
+            seg_count = {}  # contacts per segmented id, weighted as ComputeCoordination weighs them
+            prob = sc["probability"] if "probability" in sc else np.zeros(len(sc["i"]))
+            for i, j, a, f, p in zip(sc["i"], sc["j"], sc["neck_radius"], sc["flags"], prob):
                 if f & 2 and not f & 1:
                     seg_necks[(min(i, j), max(i, j))] = a
                 elif f & 1:
                     ambiguous += 1
-                if not f & 1:
-                    seg_count[int(i)] = seg_count.get(int(i), 0) + 1
-                    seg_count[int(j)] = seg_count.get(int(j), 0) + 1
+                w = 1.0 if not f & 1 else (float(p) if np.isfinite(p) else 0.0)
+                seg_count[int(i)] = seg_count.get(int(i), 0) + w
+                seg_count[int(j)] = seg_count.get(int(j), 0) + w
             truth_necks = 0
             hit, neck_err = 0, []
             for i, j, a in zip(tc["i"], tc["j"], tc["neck_radius"]):

@@ -775,6 +775,18 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
       pc.flags = 0xFFFFFFFFu;  // dropped below
     }
     if (!neck) pc.neck_radius_vox = 0.0;
+    if (pc.flags == kContactAmbiguous) {
+      // The probability that the spheres overlap, from the fitted overlap and its standard error
+      // (centre_sigma is per axis: each centre adds it once along the link). Not the link evidence:
+      // its BIC form is a decision statistic, not a calibrated probability (true gaps read 2 ln B =
+      // -2.4 to +2.3 at SNR 10, true contacts -1.3 to +5), while the fitted overlap of such pairs is
+      // within ~0.05 voxel of the truth (independent phantom, docs/segmentation.md).
+      const double var = a.centre_sigma_vox * a.centre_sigma_vox + b.centre_sigma_vox * b.centre_sigma_vox +
+                         a.radius_sigma_vox * a.radius_sigma_vox + b.radius_sigma_vox * b.radius_sigma_vox;
+      const double sigma_h = std::max(std::isfinite(var) ? std::sqrt(var) : 0.0, o.gap_sigma_floor_vox);
+      pc.contact_probability = sigma_h > 0.0 ? 0.5 * std::erfc(-pc.overlap_vox / (std::sqrt(2.0) * sigma_h))
+                                             : (pc.overlap_vox > 0.0 ? 1.0 : pc.overlap_vox < 0.0 ? 0.0 : 0.5);
+    }
     measured[p] = pc;
   }
   }

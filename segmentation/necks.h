@@ -54,6 +54,10 @@ struct PairContact {
   std::uint32_t flags = 0;        // kContactNeck | kContactAmbiguous
   double gap_fit_vox = 0.0;       // surface gap of the best separated model (>= 0; measured pairs)
   double evidence = 0.0;          // 2 ln Bayes factor, connected against separated (measured pairs)
+  // 1 for a counted contact; for an ambiguous pair P(h > 0) = Phi(overlap / sigma_h), sigma_h the
+  // fitted overlap's standard error (ContactOptions::gap_sigma_floor_vox at least); the weight of the
+  // pair in the coordination number (ComputeCoordination).
+  double contact_probability = 1.0;
 };
 
 // Noise of the voxel data (solid-fraction units) in the solid and in the pore: robust (MAD) scale of

@@ -425,14 +425,17 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
   }
   sum.num_markers = scan.markers.size();
   std::vector<double> evidence(static_cast<std::size_t>(scan.contacts.size()), std::numeric_limits<double>::quiet_NaN());
+  std::vector<double> probability(static_cast<std::size_t>(scan.contacts.size()), std::numeric_limits<double>::quiet_NaN());
   for (const auto& c : contacts) {
     scan.contacts.Add(static_cast<ParticleId>(c.i), static_cast<ParticleId>(c.j), c.overlap_vox * vs,
                       c.neck_radius_vox * vs, c.flags);
     evidence.push_back(c.measured ? c.evidence : std::numeric_limits<double>::quiet_NaN());
+    probability.push_back(c.contact_probability);
     sum.num_contacts += (c.flags & kContactNeck) ? 1 : 0;
     sum.num_ambiguous += (c.flags & kContactAmbiguous) ? 1 : 0;
   }
   scan.contacts.evidence = std::move(evidence);
+  scan.contacts.probability = std::move(probability);
   sum.num_particles = ps.size();
 
   // Density and coordination.
@@ -485,6 +488,8 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
     const Coordination z = ComputeCoordination(ps, scan.contacts, o.measure.interior_border_factor * mean_r);
     scan.coordination_all = z.all;
     scan.coordination_interior = z.num_interior > 0 ? z.interior : std::nan("");
+    scan.coordination_all_confirmed = z.all_confirmed;
+    scan.coordination_interior_confirmed = z.num_interior > 0 ? z.interior_confirmed : std::nan("");
   }
   t0.Stop(sum, "measure");
   if (progress) progress({"segment", 1.0, std::to_string(ps.size()) + " particles"});

@@ -71,6 +71,38 @@ TEST(CoreMeasure, GeometricContactsAndCoordination) {
   EXPECT_DOUBLE_EQ(z.interior, 6.0);
 }
 
+// An ambiguous pair counts with its contact probability; without one (or NaN) it counts 0. The
+// confirmed figures leave every ambiguous pair out; wall contacts never count.
+TEST(CoreMeasure, CoordinationWeighsAmbiguousPairsByTheirProbability) {
+  ParticleSet p;
+  for (int k = 0; k < 4; ++k) p.Add(k, Vec3(2.0 * k, 0, 0), 1.0);  // a chain 0-1-2-3
+  p.Add(4, Vec3(3, -5, -5), 1.0);  // two loose particles span the centres' box
+  p.Add(5, Vec3(3, 5, 5), 1.0);
+  ContactSet c;
+  c.Add(0, 1, 0.1, 0.3, kContactNeck);
+  c.Add(1, 2, 0.01, 0.0, kContactAmbiguous);
+  c.Add(2, 3, -0.01, 0.0, kContactAmbiguous);
+  c.Add(3, 3, 0.0, 0.0, kContactWall);
+  Coordination z = ComputeCoordination(p, c, 0.0);
+  EXPECT_DOUBLE_EQ(z.all, 2.0 / 6.0);  // no probabilities: the ambiguous pairs weigh 0
+  EXPECT_DOUBLE_EQ(z.all_confirmed, 2.0 / 6.0);
+  EXPECT_EQ(z.num_ambiguous, 2);
+  EXPECT_DOUBLE_EQ(z.ambiguous_weight, 0.0);
+  c.probability = {1.0, 0.75, std::nan(""), 1.0};
+  z = ComputeCoordination(p, c, 0.0);
+  EXPECT_DOUBLE_EQ(z.all, (2.0 + 2.0 * 0.75) / 6.0);
+  EXPECT_DOUBLE_EQ(z.all_confirmed, 2.0 / 6.0);
+  EXPECT_DOUBLE_EQ(z.ambiguous_weight, 0.75);
+  c.probability[2] = 0.25;
+  z = ComputeCoordination(p, c, 1.0);  // interior: particles 1 and 2 (1 m inside the centres' box)
+  EXPECT_EQ(z.num_interior, 2);
+  EXPECT_DOUBLE_EQ(z.interior, (1.0 + 0.75 + 0.75 + 0.25) / 2.0);
+  EXPECT_DOUBLE_EQ(z.interior_confirmed, 1.0 / 2.0);
+  // A weight outside [0, 1] is clamped.
+  c.probability[1] = 3.0;
+  EXPECT_DOUBLE_EQ(ComputeCoordination(p, c, 0.0).all, (2.0 + 2.0 + 2.0 * 0.25) / 6.0);
+}
+
 TEST(CoreMeasure, SolidFractionOfOneSphereConverges) {
   ParticleSet p;
   p.Add(0, Vec3(0, 0, 0), 1.0);

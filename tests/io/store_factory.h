@@ -61,8 +61,11 @@ inline Scan RandomScan(int index, int n, unsigned seed, bool with_quality = true
   s.particles = RandomParticles(n, seed, with_quality);
   s.contacts = RandomContacts(s.particles, seed + 1);
   if (with_quality) {  // a measured scan's contacts carry the neck evidence (NaN: link not measured)
-    for (std::int64_t k = 0; k < s.contacts.size(); ++k)
+    for (std::int64_t k = 0; k < s.contacts.size(); ++k) {
       s.contacts.evidence.push_back(k % 5 == 4 ? std::numeric_limits<double>::quiet_NaN() : -3.0 + 2.5 * k);
+      s.contacts.probability.push_back(k % 7 == 3 ? std::numeric_limits<double>::quiet_NaN() : 1.0 / (1.0 + k));
+    }
+    s.coordination_all_confirmed = 5.25;
   }
   s.markers = RandomMarkers(s.particles, seed + 2);
   s.density_voxels = 0.6 + 0.01 * index;

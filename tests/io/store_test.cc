@@ -57,6 +57,11 @@ void ExpectSameScan(const Scan& a, const Scan& b) {
     if (std::isnan(a.contacts.evidence[k])) EXPECT_TRUE(std::isnan(b.contacts.evidence[k])) << k;
     else EXPECT_EQ(a.contacts.evidence[k], b.contacts.evidence[k]) << k;
   }
+  ASSERT_EQ(a.contacts.probability.size(), b.contacts.probability.size());
+  for (std::size_t k = 0; k < a.contacts.probability.size(); ++k) {
+    if (std::isnan(a.contacts.probability[k])) EXPECT_TRUE(std::isnan(b.contacts.probability[k])) << k;
+    else EXPECT_EQ(a.contacts.probability[k], b.contacts.probability[k]) << k;
+  }
   EXPECT_EQ(a.markers.particle, b.markers.particle);
   EXPECT_EQ(a.markers.direction_body, b.markers.direction_body);
   EXPECT_EQ(a.markers.width_m, b.markers.width_m);
@@ -64,7 +69,9 @@ void ExpectSameScan(const Scan& a, const Scan& b) {
   EXPECT_EQ(a.markers.shape, b.markers.shape);
   for (auto [x, y] : {std::pair{a.density_voxels, b.density_voxels}, std::pair{a.density_particles, b.density_particles},
                       std::pair{a.coordination_all, b.coordination_all},
-                      std::pair{a.coordination_interior, b.coordination_interior}}) {
+                      std::pair{a.coordination_interior, b.coordination_interior},
+                      std::pair{a.coordination_all_confirmed, b.coordination_all_confirmed},
+                      std::pair{a.coordination_interior_confirmed, b.coordination_interior_confirmed}}) {
     if (std::isnan(x)) EXPECT_TRUE(std::isnan(y));
     else EXPECT_EQ(x, y);
   }

@@ -115,6 +115,9 @@ def main():
         # measured from the bins inside (necks.cc): 602 of 623 before, 622 of 624 now.
         ("PSF 1.5 SNR 10, 128^3: neck recall >= 0.99", w["necks_found"] >= 0.99 * w["necks"]),
         ("PSF 1.5 SNR 10, 128^3: neck precision >= 0.99", w["confirmed_true"] >= 0.99 * w["confirmed"]),
+        # Z counts an ambiguous pair with its contact probability (necks.cc): without them Z_in read
+        # 5.93 for a truth of 6.19 here, with them 6.22.
+        ("PSF 1.5 SNR 10, 128^3: Z_in within 0.05", abs(w["z_in"] - w["z_in_truth"]) <= 0.05),
     ]
     # Another realisation: the start from a corner sphere's visible solid (face_starts.cc, VisibleSolidStart)
     # fitted an R 4 fragment of it; a fit from that start must now hold half of that solid. 2 false
@@ -128,6 +131,9 @@ def main():
     checks += [
         ("PSF 1 SNR 5, 128^3: every sphere inside found", y["found"] == y["inside"]),
         ("PSF 1 SNR 5, 128^3: at most 2 false particles", y["false"] <= 2),
+        # 126 ambiguous pairs, most of them lenses of a < 1.5: Z_in 5.79 without them, 6.25 with
+        # their contact probabilities, for a truth of 6.26.
+        ("PSF 1 SNR 5, 128^3: Z_in within 0.05", abs(y["z_in"] - y["z_in_truth"]) <= 0.05),
     ]
     report(checks)
 

@@ -234,6 +234,47 @@ TEST(SegmentationNecks, NeckWhoseAxisLeavesTheVolumeIsMeasured) {
   ExpectGapIsNoNeck(Vec3(-6.0, 19.6, 20.3));  // a gap of one voxel there
 }
 
+// Two spheres R = 11 that overlap by 0.03-0.15 voxel (lenses of radius 0.6-1.3, no fillet) or stand
+// 0.03-0.15 voxel apart: closer than the 0.5-voxel limit, so a gap cannot be claimed, and a lens
+// may be too small to claim a neck. Each ambiguous pair carries the probability that its spheres
+// overlap, Phi(h / sigma_h), from the fitted overlap and the spheres' uncertainties (it weighs the
+// pair in Z); counted contacts carry 1.
+TEST(SegmentationNecks, AmbiguousPairsCarryTheirContactProbability) {
+  const Vec3 c0(20.3, 19.6, 20.3);
+  int ambiguous = 0;
+  for (const double h : {0.15, 0.03, -0.03, -0.15}) {
+    Triangle t;
+    const Vec3 c1 = c0 + Vec3(22.0 - h, 0.0, 0.0);
+    t.particles.Add(0, c0 * 1e-6, 11e-6);
+    t.particles.Add(1, c1 * 1e-6, 11e-6);
+    t.spheres = {{c0, 11.0}, {c1, 11.0}};
+    for (auto& sp : t.spheres) sp.centre_sigma_vox = 0.1, sp.radius_sigma_vox = 0.05;
+    const double sigma_h = std::sqrt(2.0 * 0.1 * 0.1 + 2.0 * 0.05 * 0.05);
+    for (unsigned seed = 1; seed <= 2; ++seed) {
+      const auto pcs = MeasureContacts(Render(t, kPairShape, seed), t.spheres, kRenderedLevels, kRenderedSigma,
+                                       ContactOptions{});
+      ASSERT_EQ(pcs.size(), 1u) << h;
+      EXPECT_NEAR(pcs[0].overlap_vox, h, 1e-9);
+      if (h > 0.0 && (pcs[0].flags & kContactNeck)) {  // the lens may be resolved: then it counts in full
+        EXPECT_EQ(pcs[0].contact_probability, 1.0);
+        continue;
+      }
+      ++ambiguous;
+      ASSERT_TRUE(pcs[0].flags & kContactAmbiguous) << h << " flags " << pcs[0].flags;
+      EXPECT_NEAR(pcs[0].contact_probability, 0.5 * std::erfc(-h / (std::sqrt(2.0) * sigma_h)), 1e-12) << h;
+      EXPECT_EQ(pcs[0].contact_probability > 0.5, h > 0.0) << h;
+    }
+  }
+  EXPECT_GE(ambiguous, 4);  // the gaps at least
+  // A confirmed neck counts in full.
+  const Triangle necked = MakeNeckedPair(c0, 3.5);
+  const auto pcs = MeasureContacts(Render(necked, kPairShape, 1), necked.spheres, kRenderedLevels, kRenderedSigma,
+                                   ContactOptions{});
+  ASSERT_EQ(pcs.size(), 1u);
+  ASSERT_TRUE(pcs[0].flags & kContactNeck);
+  EXPECT_EQ(pcs[0].contact_probability, 1.0);
+}
+
 TEST(SegmentationNecks, HoleOpeningBesideTheNeckIsMasked) {
   // A 4 x 4 x 6 voxel marker hole drilled 20 degrees off the link opens beside a neck of a = 3.5
   // (the bundled sample's larger hole; seed 003's 8 x 8 x 12 um FIB holes at 2 um voxels). Its
