@@ -102,6 +102,7 @@ void ReadSegmentationOptions(OptionReader& s, SegmentationOptions* o) {
     auto& c = o->contacts;
     t.Get("search_gap_vox", &c.search_gap_vox);
     t.Get("ambiguous_gap_vox", &c.ambiguous_gap_vox);
+    t.Get("neck_shape", &c.neck_shape);
     t.Get("min_neck_radius_vox", &c.min_neck_radius_vox);
     t.Get("gap_sigma_floor_vox", &c.gap_sigma_floor_vox);
     t.Get("solid_fraction_min", &c.solid_fraction_min);
@@ -180,6 +181,7 @@ std::string SegmentationOptionsToml(const SegmentationOptions& o) {
   w.Section("segmentation.contacts");
   w.Put("search_gap_vox", o.contacts.search_gap_vox);
   w.Put("ambiguous_gap_vox", o.contacts.ambiguous_gap_vox);
+  w.Put("neck_shape", o.contacts.neck_shape);
   w.Put("min_neck_radius_vox", o.contacts.min_neck_radius_vox);
   w.Put("gap_sigma_floor_vox", o.contacts.gap_sigma_floor_vox);
   w.Put("solid_fraction_min", o.contacts.solid_fraction_min);

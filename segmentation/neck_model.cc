@@ -286,7 +286,8 @@ LinkModelComparison CompareNeckAndGap(double r_i, double r_j, double distance, d
                                       const std::vector<double>& offsets, const std::vector<double>& areas,
                                       const std::vector<double>& variances,
                                       const std::vector<const std::vector<double>*>& tables, double dr,
-                                      double bin, const std::vector<double>* axial_var, double distance_sigma) {
+                                      double bin, const std::vector<double>* axial_var, double distance_sigma,
+                                      bool fit_lens) {
   LinkModelComparison out;
   const LinkAreaModel model(r_i, r_j, distance, sigma, offsets, tables, dr, bin, axial_var);
   std::vector<double> w(areas.size());
@@ -343,12 +344,29 @@ LinkModelComparison CompareNeckAndGap(double r_i, double r_j, double distance, d
   }
   out.neck_radius_vox = model.Waist(a, e);
   out.neck_gap_vox = gap + e;
+  out.lens_radius_vox = out.neck_radius_vox;
+  out.chi2_lens = out.chi2_neck;
+  if (fit_lens && a > 0.0 && model.Waist(0.0, e) < out.neck_radius_vox) {
+    // The fillet's waist is a weakly determined direction near the lens (a fillet of small radius adds
+    // little solid), so the lens is fitted too: from the connected fit's distance, and from the
+    // fitted spheres' (the better of the two).
+    double best = std::numeric_limits<double>::infinity(), e_best = 0.0;
+    for (const double e0 : {e, 0.0}) {
+      double ul = 0.0, el = e0;
+      const double c = FitNuisance([&](double uu, double ee) { return chi2(0.0, uu, ee); }, &ul, &el, -kShift, kShift,
+                                   -kShift, kShift);
+      if (c < best) best = c, e_best = el;
+    }
+    out.lens_radius_vox = model.Waist(0.0, e_best);
+    out.chi2_lens = std::max(best, out.chi2_neck);  // the lens is the fillet model's limit a -> 0
+  }
   // A "connected" fit that is in fact apart (no fillet, no overlap) is the separated model.
   if (out.neck_radius_vox <= 0.0) out.chi2_neck = std::max(out.chi2_neck, out.chi2_gap);
   // 2 ln (Bayes factor) of the connected model (3 parameters) against the separated one (2), in the
   // BIC approximation; chi-square scaled by the connected fit's reduced chi-square when above 1 (noise
   // underestimated or model misfit: the comparison is not sharper than the fit).
   const double scale = n > 3 ? std::max(1.0, out.chi2_neck / (n - 3)) : 1.0;
+  out.chi2_scale = scale;
   out.evidence = (out.chi2_gap - out.chi2_neck) / scale - std::log(static_cast<double>(std::max(n, 2)));
   return out;
 }

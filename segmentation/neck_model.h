@@ -44,12 +44,19 @@ double FitNeckRadius(double r_i, double r_j, double distance, double sigma_vox, 
 // surface gap is a measurement too, with that 1-sigma error, and a change e of the centre distance
 // costs (e / distance_sigma)^2 in both models (0: no such term, e free within +-1 voxel). evidence = 2 ln B (BIC: the chi-square
 // difference, scaled by the connected fit's reduced chi-square when above 1, less ln(bins) for the
-// waist); > 0 favours the connected model.
+// waist); > 0 favours the connected model. The lens fit (lens_radius_vox, chi2_lens) lets the caller
+// weigh a fillet against a lens (necks.h, WeighNeckShapes).
 struct LinkModelComparison {
   double chi2_gap = 0.0, chi2_neck = 0.0;
   double gap_vox = 0.0;          // fitted surface gap of the separated model (>= 0)
   double neck_radius_vox = 0.0;  // waist of the connected model: max(a, intersection circle)
   double neck_gap_vox = 0.0;     // surface gap of the connected model's spheres (< 0 overlapping)
+  // The connected model without a fillet (a = 0: a plain lens of overlapping spheres, the nuisance
+  // refitted): its waist (the intersection circle; 0 when its spheres do not overlap) and chi-square.
+  // The same as the connected model's where its best fit has no fillet, or without fit_lens.
+  double lens_radius_vox = 0.0;
+  double chi2_lens = 0.0;
+  double chi2_scale = 1.0;       // the connected fit's reduced chi-square when above 1 (else 1)
   double evidence = 0.0;
   int num_bins = 0;
 };
@@ -57,6 +64,7 @@ LinkModelComparison CompareNeckAndGap(double r_i, double r_j, double distance, d
                                       const std::vector<double>& plane_offsets, const std::vector<double>& areas,
                                       const std::vector<double>& variances,
                                       const std::vector<const std::vector<double>*>& tables, double dr, double bin,
-                                      const std::vector<double>* axial_var = nullptr, double distance_sigma = 0.0);
+                                      const std::vector<double>* axial_var = nullptr, double distance_sigma = 0.0,
+                                      bool fit_lens = false);
 
 }  // namespace tomosinter

@@ -380,8 +380,10 @@ class PairSampler {
 
 template <typename T>
 std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<SphereVox>& spheres,
-                                         const GreyLevels& levels, double sigma, const ContactOptions& o) {
+                                         const GreyLevels& levels, double sigma, const ContactOptions& o,
+                                         double* fillet_share) {
   o.Check();
+  if (fillet_share) *fillet_share = std::numeric_limits<double>::quiet_NaN();
   std::vector<PairContact> out;
   if (spheres.size() < 2) return out;
   double rmax = 0.0;
@@ -718,10 +720,15 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
       const double gap_sigma = o.gap_sigma_floor_vox >= 0.0 && fit2 > 0.0
                                    ? std::max(std::sqrt(fit2), o.gap_sigma_floor_vox) : 0.0;
       cmp = CompareNeckAndGap(a.radius_vox, b.radius_vox, d, s, use->disc_max, use->offsets, use->areas,
-                              use->variances, use->tabs, kTableStep, kBin, &use->axial_var, gap_sigma);
+                              use->variances, use->tabs, kTableStep, kBin, &use->axial_var, gap_sigma,
+                              o.neck_shape != "fillet");
       pc.gap_fit_vox = cmp.gap_vox;
       pc.evidence = cmp.evidence;
       pc.neck_radius_vox = cmp.neck_radius_vox;
+      pc.fillet_radius_vox = cmp.neck_radius_vox;
+      pc.lens_radius_vox = cmp.lens_radius_vox;
+      pc.fillet_log_lr = 0.5 * (cmp.chi2_lens - cmp.chi2_neck) / cmp.chi2_scale;
+      pc.num_bins = cmp.num_bins;
     }
     // Connected when the evidence is strong (2 ln B >= 6: posterior odds >= 20 at equal priors).
     const bool connected = inside && cmp.evidence >= kStrongEvidence && cmp.neck_radius_vox > 0.0;
@@ -774,7 +781,7 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
     } else {
       pc.flags = 0xFFFFFFFFu;  // dropped below
     }
-    if (!neck) pc.neck_radius_vox = 0.0;
+    if (!neck) pc.neck_radius_vox = pc.fillet_radius_vox = pc.lens_radius_vox = 0.0;
     if (pc.flags == kContactAmbiguous) {
       // The probability that the spheres overlap, from the fitted overlap and its standard error
       // (centre_sigma is per axis: each centre adds it once along the link). Not the link evidence:
@@ -792,14 +799,60 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
   }
   for (const auto& pc : measured)
     if (pc.flags != 0xFFFFFFFFu) out.push_back(pc);
+  const double share = WeighNeckShapes(&out, o.neck_shape);
+  if (fillet_share) *fillet_share = share;
   return out;
 }
 
+double WeighNeckShapes(std::vector<PairContact>* contacts, const std::string& shape) {
+  std::vector<PairContact*> necks;
+  for (auto& pc : *contacts)
+    if ((pc.flags & kContactNeck) && pc.fillet_radius_vox > 0.0) necks.push_back(&pc);
+  if (necks.empty()) return std::numeric_limits<double>::quiet_NaN();
+  if (shape == "fillet") {
+    for (auto* pc : necks) pc->neck_radius_vox = pc->fillet_radius_vox;
+    return 1.0;
+  }
+  if (shape == "lens") {
+    for (auto* pc : necks)
+      if (pc->lens_radius_vox > 0.0) pc->neck_radius_vox = pc->lens_radius_vox;
+    return 0.0;
+  }
+  // ln of each neck's fillet Bayes factor (BIC: the likelihood ratio times bins^-1/2 for the waist).
+  // A fillet across a gap (no lens) is certain; a neck whose best fit is the lens has ratio 1.
+  std::vector<double> lb(necks.size());
+  for (std::size_t k = 0; k < necks.size(); ++k) {
+    const PairContact& pc = *necks[k];
+    lb[k] = pc.lens_radius_vox > 0.0
+                ? std::min(pc.fillet_log_lr, 300.0) - 0.5 * std::log(static_cast<double>(std::max(pc.num_bins, 2)))
+                : 300.0;
+  }
+  // Posterior probability of the fillet at lens share pi: 1 / (1 + pi / (1 - pi) e^-lb).
+  auto p_fillet = [](double pi, double l) { return 1.0 / (1.0 + pi / (1.0 - pi) * std::exp(-l)); };
+  constexpr double kPiMin = 1e-3, kPiMax = 1.0 - 1e-3;
+  double pi = 0.5;
+  for (int it = 0; it < 500; ++it) {
+    double lens = 0.0;
+    for (double l : lb) lens += 1.0 - p_fillet(pi, l);
+    const double next = std::clamp(lens / static_cast<double>(lb.size()), kPiMin, kPiMax);
+    const bool done = std::abs(next - pi) < 1e-8;
+    pi = next;
+    if (done) break;
+  }
+  for (std::size_t k = 0; k < necks.size(); ++k) {
+    PairContact& pc = *necks[k];
+    if (pc.lens_radius_vox <= 0.0) continue;
+    const double pf = p_fillet(pi, lb[k]);
+    pc.neck_radius_vox = pf * pc.fillet_radius_vox + (1.0 - pf) * pc.lens_radius_vox;
+  }
+  return 1.0 - pi;
+}
+
 template std::vector<PairContact> MeasureContacts(const Volume<std::uint8_t>&, const std::vector<SphereVox>&,
-                                                  const GreyLevels&, double, const ContactOptions&);
+                                                  const GreyLevels&, double, const ContactOptions&, double*);
 template std::vector<PairContact> MeasureContacts(const Volume<std::uint16_t>&, const std::vector<SphereVox>&,
-                                                  const GreyLevels&, double, const ContactOptions&);
+                                                  const GreyLevels&, double, const ContactOptions&, double*);
 template std::vector<PairContact> MeasureContacts(const Volume<float>&, const std::vector<SphereVox>&,
-                                                  const GreyLevels&, double, const ContactOptions&);
+                                                  const GreyLevels&, double, const ContactOptions&, double*);
 
 }  // namespace tomosinter

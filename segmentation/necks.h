@@ -25,6 +25,7 @@
 
 #include <cstdint>
 #include <limits>
+#include <string>
 #include <vector>
 
 #include "core/types.h"
@@ -58,6 +59,14 @@ struct PairContact {
   // fitted overlap's standard error (ContactOptions::gap_sigma_floor_vox at least); the weight of the
   // pair in the coordination number (ComputeCoordination).
   double contact_probability = 1.0;
+  // Confirmed necks: the waist of the best fillet (the connected model's) and of the plain lens
+  // (LinkModelComparison), and ln of their likelihood ratio, (chi2_lens - chi2_fillet) / (2 scale).
+  // neck_radius_vox is the one WeighNeckShapes settles on. lens_radius_vox = 0: the spheres do not
+  // overlap (a fillet across a gap).
+  double fillet_radius_vox = 0.0;
+  double lens_radius_vox = 0.0;
+  double fillet_log_lr = 0.0;
+  int num_bins = 0;
 };
 
 // Noise of the voxel data (solid-fraction units) in the solid and in the pore: robust (MAD) scale of
@@ -87,6 +96,17 @@ void SmoothLocalLevels(std::vector<SphereVox>* spheres, const GreyLevels& levels
 template <typename T>
 std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<SphereVox>& spheres,
                                          const GreyLevels& levels, double sigma_vox,
-                                         const ContactOptions& options);
+                                         const ContactOptions& options, double* fillet_share = nullptr);
+
+// The shape of the scan's necks: a sintered neck has a concave fillet, overlapping spheres that are
+// not sintered (or a phantom's plain spheres) a sharp lens whose waist is the intersection circle.
+// A small fillet adds little solid, so at low SNR the fillet's waist is weakly determined near the
+// lens and its fit alone reads a lens ~0.4-0.8 voxel too wide (the constraint a >= the circle, and
+// a flat chi-square). `shape` "fillet": the fillet's waist; "lens": the lens's; "auto": each neck's
+// posterior mean under a two-component prior (lens with probability pi, fillet with 1 - pi), the
+// fillet's Bayes factor in the BIC form (likelihood ratio / sqrt(bins)), and pi the maximum of the
+// scan's marginal likelihood (EM; within [0.001, 0.999]). Returns 1 - pi (the share of fillets; 1 for
+// "fillet", 0 for "lens"), NaN without confirmed necks.
+double WeighNeckShapes(std::vector<PairContact>* contacts, const std::string& shape);
 
 }  // namespace tomosinter

@@ -96,6 +96,8 @@ void ContactOptions::Check() const {
               "<= 1 (negative = not used)");
   CheckOption(solid_fraction_min > 0.0 && solid_fraction_min < 1.0,
               "segmentation.contacts.solid_fraction_min", solid_fraction_min, "0 < f < 1");
+  CheckOption(neck_shape == "auto" || neck_shape == "fillet" || neck_shape == "lens",
+              "segmentation.contacts.neck_shape", neck_shape, "one of auto, fillet, lens");
 }
 
 void MeasureOptions::Check() const {

@@ -116,6 +116,12 @@ struct ContactOptions {
   double gap_sigma_floor_vox = 0.05;  // the fitted spheres' surface gap enters the neck/gap comparison
                                       // with its fit error, floored at this (model errors near necks);
                                       // < 0: not used (centre distance free within +-1 voxel), <= 1
+  std::string neck_shape = "fillet";  // fillet, lens or auto: the necks' waist (WeighNeckShapes, necks.h).
+                                      // fillet: sintered necks (the physical shape); lens: overlapping
+                                      // spheres without a fillet (plain-sphere phantoms, unsintered
+                                      // overlaps); auto: chosen per neck from the scan's evidence, which
+                                      // reads early Coble necks (a <~ 3.5 voxels) as lenses
+                                      // (docs/segmentation.md "Neck shape: fillet or lens")
   void Check() const;
 };
 

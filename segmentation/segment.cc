@@ -29,6 +29,8 @@ std::string SegmentationSummary::BriefReport() const {
      << num_poor_fit << " poor fit, "
      << num_touching_border << " at the border), " << num_contacts << " necks, " << num_ambiguous
      << " ambiguous pairs, " << num_markers << " marker holes\n";
+  if (std::isfinite(neck_fillet_share) && neck_fillet_share > 0.0 && neck_fillet_share < 1.0)
+    os << "necks: shape auto, share read as fillets " << neck_fillet_share << " (the rest as plain lenses)\n";
   os << "grey levels: pore " << grey.pore << ", solid " << grey.solid << " (histogram " << grey_histogram.method
      << ": " << grey_histogram.pore << ", " << grey_histogram.solid << "); edge sigma " << edge_sigma_vox
      << " vox" << (edge_sigma_estimated ? " (estimated)" : " (given)") << "; data sigma " << data_sigma_vox
@@ -404,7 +406,7 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
                                 : EstimateDataSigma(v, spheres, sum.grey, std::sqrt(std::max(0.04, rs.edge_sigma_vox * rs.edge_sigma_vox - 1.0 / 6.0)));
   sum.data_sigma_vox = data_sigma;
   SmoothLocalLevels(&spheres, sum.grey, v.shape());
-  const auto contacts = MeasureContacts(v, spheres, sum.grey, data_sigma, o.contacts);
+  const auto contacts = MeasureContacts(v, spheres, sum.grey, data_sigma, o.contacts, &sum.neck_fillet_share);
   t0.Stop(sum, "contacts");
 
   // Scan tables in metres.

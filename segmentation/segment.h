@@ -34,6 +34,7 @@ struct SegmentationSummary {
   std::int64_t num_touching_border = 0;
   std::int64_t num_contacts = 0;       // confirmed necks
   std::int64_t num_ambiguous = 0;      // kContactAmbiguous pairs
+  double neck_fillet_share = std::numeric_limits<double>::quiet_NaN();  // WeighNeckShapes (necks.h)
   std::int64_t num_markers = 0;        // marker holes found (refine.markers_per_particle > 0)
   std::string polarity;                // bright | dark: the polarity used
   std::string polarity_source;         // given | manual levels | auto (EstimatePolarity)

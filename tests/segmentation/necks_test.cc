@@ -1,6 +1,8 @@
 #include "segmentation/necks.h"
 
 #include <cmath>
+#include <cstdio>
+#include <vector>
 #include <initializer_list>
 
 #include <gtest/gtest.h>
@@ -273,6 +275,87 @@ TEST(SegmentationNecks, AmbiguousPairsCarryTheirContactProbability) {
   ASSERT_EQ(pcs.size(), 1u);
   ASSERT_TRUE(pcs[0].flags & kContactNeck);
   EXPECT_EQ(pcs[0].contact_probability, 1.0);
+}
+
+// WeighNeckShapes on synthetic necks (fillet waist 3, lens waist 2, 11 bins). A scan whose necks all
+// show as little fillet evidence as a lens's (ln LR 0.2, below the BIC's 0.5 ln 11 = 1.2) reads them
+// as lenses; one where most fillets are clear (ln LR 8) reads its weak ones as fillets too, so the
+// scan's evidence, not each neck's alone, decides. A fillet across a gap (no lens) stays; "fillet"
+// and "lens" take that waist whatever the evidence.
+TEST(SegmentationNecks, NeckShapeFollowsTheScansEvidence) {
+  auto necks = [](int strong, int weak) {
+    std::vector<PairContact> v;
+    for (int k = 0; k < strong + weak; ++k) {
+      PairContact pc;
+      pc.flags = kContactNeck;
+      pc.neck_radius_vox = pc.fillet_radius_vox = 3.0;
+      pc.lens_radius_vox = 2.0;
+      pc.fillet_log_lr = k < strong ? 8.0 : 0.2;
+      pc.num_bins = 11;
+      v.push_back(pc);
+    }
+    PairContact bridge;  // a fillet across a gap
+    bridge.flags = kContactNeck;
+    bridge.neck_radius_vox = bridge.fillet_radius_vox = 2.5;
+    bridge.num_bins = 11;
+    v.push_back(bridge);
+    PairContact amb;  // not a neck: untouched
+    amb.flags = kContactAmbiguous;
+    v.push_back(amb);
+    return v;
+  };
+  auto lens_like = necks(0, 40);
+  const double share_lens = WeighNeckShapes(&lens_like, "auto");
+  EXPECT_LT(share_lens, 0.1);
+  for (int k = 0; k < 40; ++k) EXPECT_LT(lens_like[k].neck_radius_vox, 2.2) << k;
+  EXPECT_EQ(lens_like[40].neck_radius_vox, 2.5);
+  EXPECT_EQ(lens_like[41].neck_radius_vox, 0.0);
+  auto fillet_like = necks(36, 4);
+  EXPECT_GT(WeighNeckShapes(&fillet_like, "auto"), 0.85);
+  for (int k = 0; k < 40; ++k) EXPECT_GT(fillet_like[k].neck_radius_vox, 2.9) << k;
+  auto forced = necks(0, 40);
+  EXPECT_EQ(WeighNeckShapes(&forced, "fillet"), 1.0);
+  EXPECT_EQ(forced[0].neck_radius_vox, 3.0);
+  EXPECT_EQ(WeighNeckShapes(&forced, "lens"), 0.0);
+  EXPECT_EQ(forced[0].neck_radius_vox, 2.0);
+  EXPECT_EQ(forced[40].neck_radius_vox, 2.5);
+  std::vector<PairContact> none;
+  EXPECT_TRUE(std::isnan(WeighNeckShapes(&none, "auto")));
+  ContactOptions o;
+  o.neck_shape = "torus";
+  EXPECT_THROW(o.Check(), OptionError);
+}
+
+// Plain lenses (overlapping spheres R = 11, no fillet; what a plain-sphere phantom draws) of waist
+// 1.5-4.5 at SNR 10: the fillet fit reads them wide (its waist cannot go below the intersection
+// circle and the cost is flat just above it: +0.2-0.4 voxel on average at SNR 10, +0.4-0.75 at SNR
+// 5 in necks_bench); neck_shape = lens reads the intersection circle, within 0.25 voxel RMS.
+TEST(SegmentationNecks, LensNecksReadTrueWithTheLensShape) {
+  const Vec3 c0(20.3, 19.6, 20.3);
+  ContactOptions lens;
+  lens.neck_shape = "lens";
+  double se_lens = 0.0, bias_fillet = 0.0;
+  int n = 0;
+  for (const double a : {1.5, 2.5, 3.5, 4.5})
+    for (unsigned seed = 1; seed <= 2; ++seed) {
+      Triangle t;
+      const double d = 2.0 * std::sqrt(11.0 * 11.0 - a * a);  // equal spheres: the circle's radius is a
+      t.particles.Add(0, c0 * 1e-6, 11e-6);
+      t.particles.Add(1, (c0 + Vec3(d, 0.0, 0.0)) * 1e-6, 11e-6);
+      t.spheres = {{c0, 11.0}, {c0 + Vec3(d, 0.0, 0.0), 11.0}};
+      const VolumeF32 v = Render(t, kPairShape, seed);
+      const auto pl = MeasureContacts(v, t.spheres, kRenderedLevels, kRenderedSigma, lens);
+      const auto pf = MeasureContacts(v, t.spheres, kRenderedLevels, kRenderedSigma, ContactOptions{});
+      ASSERT_EQ(pl.size(), 1u);
+      ASSERT_EQ(pf.size(), 1u);
+      ASSERT_TRUE(pl[0].flags & kContactNeck) << a;
+      EXPECT_GE(pf[0].neck_radius_vox, pl[0].neck_radius_vox - 1e-9) << a;  // the lens is the fillet's limit
+      se_lens += std::pow(pl[0].neck_radius_vox - a, 2);
+      bias_fillet += pf[0].neck_radius_vox - a;
+      ++n;
+    }
+  std::printf("lens RMS %.3f, fillet bias %+.3f voxel\n", std::sqrt(se_lens / n), bias_fillet / n);
+  EXPECT_LT(std::sqrt(se_lens / n), 0.25);
 }
 
 TEST(SegmentationNecks, HoleOpeningBesideTheNeckIsMasked) {
