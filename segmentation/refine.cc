@@ -601,7 +601,9 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
       if (out[i].valid && !st[i].weak) profile_radii.push_back(st[i].radius);
     const double face_small = profile_radii.empty() ? 0.0 : 0.7 * Median(profile_radii);
     const auto store = [&](RefinedSphere* r, const Vec3& c, double rad, double cs, double rsg,
-                           const std::vector<FoundHole>& found, double pore_f, double solid_f) {
+                           const std::vector<FoundHole>& found, double pore_f, double solid_f,
+                           std::vector<NeighbourSensitivity>* sens) {
+      r->sensitivity = std::move(*sens);
       r->centre_vox = c;
       r->radius_vox = rad;
       r->centre_sigma_vox = cs;
@@ -628,15 +630,16 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
         Vec3 c = r.centre_vox;
         double rad = r.radius_vox, cs = 0.0, rsg = 0.0, pore_f = 0.0, solid_f = 1.0;
         std::vector<FoundHole> found;
+        std::vector<NeighbourSensitivity> sens;
         bool fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg,
-                               &found, 0.5, 3, &pore_f, &solid_f);
+                               &found, 0.5, 3, &pore_f, &solid_f, &sens);
         if (!fitted && model && round == 0) {
           // The profile fit, from few or one-sided profiles, can be further off than the voxel fit
           // follows (SNR 5, 6-10 necks): a second start from the distance maximum.
           c = cand[i].centre_vox;
           rad = cand[i].radius_vox;
           fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg, &found,
-                            0.5, 3, &pore_f, &solid_f);
+                            0.5, 3, &pore_f, &solid_f, &sens);
         }
         if (!fitted && model && round == 0) {
           // A sphere cut by the faces, its centre perhaps outside: starts beyond the face
@@ -671,8 +674,9 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
             Vec3 c2 = start;
             double r2 = start_r, cs2 = 0.0, rsg2 = 0.0, pore2 = 0.0, solid2 = 1.0;
             std::vector<FoundHole> found2;
+            std::vector<NeighbourSensitivity> sens2;
             if (!VoxelFit(v, smp, nb, balls, data_sigma, model, holes, o.model_markers, &c2, &r2, &cs2, &rsg2, &found2,
-                          kFaceReach, kFaceShells, &pore2, &solid2))
+                          kFaceReach, kFaceShells, &pore2, &solid2, &sens2))
               continue;
             if ((c2 - cand[i].centre_vox).norm() >= r2 ||
                 (InsideShare(c2, r2, extent) < kFaceMinShare && r2 < face_small) || !(cs2 < best))
@@ -684,11 +688,12 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
             }
             best = cs2;
             c = c2, rad = r2, cs = cs2, rsg = rsg2, found = std::move(found2), pore_f = pore2, solid_f = solid2;
+            sens = std::move(sens2);
             fitted = true;
           }
         }
         if (fitted) {
-          store(&r, c, rad, cs, rsg, found, pore_f, solid_f);
+          store(&r, c, rad, cs, rsg, found, pore_f, solid_f, &sens);
           ok[i] = 1;
         }
       }
@@ -743,12 +748,13 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
           Vec3 c = c0;
           double rad = r0, cs = 0.0, rsg = 0.0, pore_f = 0.0, solid_f = 1.0;
           std::vector<FoundHole> found;
+          std::vector<NeighbourSensitivity> sens;
           if (!VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg, &found, 0.5,
-                        3, &pore_f, &solid_f) ||
+                        3, &pore_f, &solid_f, &sens) ||
               !(cs * rad <= q_max) || !(cs < best) || (c - was).norm() <= kOutlierMove)
             continue;
           best = cs;
-          store(&r, c, rad, cs, rsg, found, pore_f, solid_f);
+          store(&r, c, rad, cs, rsg, found, pore_f, solid_f, &sens);
           repaired[i] = 1;
         }
       }
@@ -774,9 +780,10 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
         Vec3 c = r.centre_vox;
         double rad = r.radius_vox, cs = 0.0, rsg = 0.0, pore_f = 0.0, solid_f = 1.0;
         std::vector<FoundHole> found;
+        std::vector<NeighbourSensitivity> sens;
         if (VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg, &found, 0.5, 3,
-                     &pore_f, &solid_f))
-          store(&r, c, rad, cs, rsg, found, pore_f, solid_f);
+                     &pore_f, &solid_f, &sens))
+          store(&r, c, rad, cs, rsg, found, pore_f, solid_f, &sens);
       }
     }
     for (std::size_t i = 0; i < n; ++i) {
@@ -857,7 +864,37 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
     if (i < n_candidates) rs.rejected += out[i].valid ? 0 : 1;
     else rs.from_unexplained_solid += out[i].valid ? 1 : 0;
   }
+  PropagateNeighbourErrors(&out);
   return out;
+}
+
+void PropagateNeighbourErrors(std::vector<RefinedSphere>* spheres) {
+  std::vector<RefinedSphere>& s = *spheres;
+  const std::size_t n = s.size();
+  std::vector<double> vc(n), vr(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    vc[i] = s[i].centre_sigma_vox * s[i].centre_sigma_vox;
+    vr[i] = s[i].radius_sigma_vox * s[i].radius_sigma_vox;
+  }
+  for (int sweep = 0; sweep < 2; ++sweep) {
+    std::vector<double> nc(n), nr(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      nc[i] = s[i].centre_sigma_vox * s[i].centre_sigma_vox;
+      nr[i] = s[i].radius_sigma_vox * s[i].radius_sigma_vox;
+      if (!s[i].valid) continue;
+      for (const NeighbourSensitivity& a : s[i].sensitivity) {
+        if (a.index >= n || !s[a.index].valid) continue;
+        nc[i] += (a.cc * vc[a.index] + a.cr * vr[a.index]) / 3.0;
+        nr[i] += a.rc * vc[a.index] + a.rr * vr[a.index];
+      }
+    }
+    vc.swap(nc);
+    vr.swap(nr);
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    s[i].centre_sigma_marginal_vox = s[i].sensitivity.empty() ? s[i].centre_sigma_vox : std::sqrt(vc[i]);
+    s[i].radius_sigma_marginal_vox = s[i].sensitivity.empty() ? s[i].radius_sigma_vox : std::sqrt(vr[i]);
+  }
 }
 
 template std::vector<RefinedSphere> RefineSpheres(const Volume<std::uint8_t>&, const std::vector<Candidate>&,

@@ -52,13 +52,27 @@ struct DetectedHole {
   double half_width_vox = 0.0, depth_vox = 0.0, score = 0.0;
 };
 
+// How a sphere's voxel fit moves with one modelled neighbour's sphere, A = d(c, R)/d(c_k, R_k),
+// reduced to the four sums of squares that propagate an isotropic neighbour covariance
+// (PropagateNeighbourErrors): voxel units.
+struct NeighbourSensitivity {
+  std::size_t index = 0;  // the neighbour's index into the sphere list
+  float cc = 0, cr = 0;   // |dc/dc_k|_F^2, |dc/dR_k|^2
+  float rc = 0, rr = 0;   // |dR/dc_k|^2, (dR/dR_k)^2
+};
+
 struct RefinedSphere {
   bool valid = false;            // false: rejected (no sphere found at this candidate)
   Vec3 centre_vox = Vec3::Zero();
   double radius_vox = 0.0;       // bias-corrected radius
   double residual_vox = 0.0;     // RMS fit residual
-  double centre_sigma_vox = 0.0;
+  double centre_sigma_vox = 0.0;   // the fit's, given its neighbours (per axis)
   double radius_sigma_vox = 0.0;
+  // With the neighbours' own errors propagated (PropagateNeighbourErrors; 0: not computed, the
+  // sphere's fit did not model its neighbours): what is reported.
+  double centre_sigma_marginal_vox = 0.0;
+  double radius_sigma_marginal_vox = 0.0;
+  std::vector<NeighbourSensitivity> sensitivity;  // its last voxel fit's (VoxelFit)
   int num_profiles = 0;          // inlier profiles of the final fit
   int num_directions = 0;        // profiles cast
   std::uint32_t flags = 0;       // ParticleFlag bits (border, poor fit)
@@ -79,6 +93,14 @@ struct RefineStats {
   std::int64_t outliers_refitted = 0;  // fits over twice the median uncertainty replaced from another start
   bool stopped = false;          // the progress callback asked to stop (results of the last pass)
 };
+
+// The reported uncertainties of spheres fitted with their neighbours modelled: each fit holds its
+// neighbours' spheres fixed, so its own sigma leaves out their errors, which move it through its
+// sensitivity to them (RefinedSphere::sensitivity). First order, neighbours independent and
+// isotropic: var_c = sigma_c^2 + (1/3) sum_k (|dc/dc_k|^2 s_c,k^2 + |dc/dR_k|^2 s_r,k^2), var_R
+// likewise, with the neighbours' own marginal s (two sweeps from their conditional sigmas). Spheres
+// without sensitivities keep their sigmas; invalid neighbours count zero. Fills *_marginal_vox.
+void PropagateNeighbourErrors(std::vector<RefinedSphere>* spheres);
 
 // One result per candidate, in order, then one per sphere found in solid that no candidate's sphere
 // explains (stats->from_unexplained_solid of them valid; with modelled neighbours only).

@@ -758,6 +758,66 @@ std::vector<char> MaskAnomalies(const std::vector<ShellVoxel>& vox, const std::v
   return drop;
 }
 
+// VoxelFit's `sensitivity`: one pass over the final voxels at the final p (the Tukey M-estimator at
+// `scale`, curvature h from the fit's last normal equations): per neighbour, C_k = sum psi' J (B
+// dg_k/d(c_k, R_k))^T over the voxels its blurred ball reaches (g > 0: a few tenths of the shell);
+// d(c, R)/d(c_k, R_k) = -(h^-1 C_k) rows 0-3.
+void NeighbourSensitivities(const std::vector<ShellVoxel>& vox, const Vec7& p, const BallTable& table, double scale,
+                            const Mat7& h, const Vec3& origin, const std::vector<Neighbour>& nb,
+                            const std::vector<NeighbourBall>& balls, std::vector<NeighbourSensitivity>* out) {
+  using Mat74 = Eigen::Matrix<double, 7, 4>;
+  const Eigen::LDLT<Mat7> ldlt(h);
+  if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().array() > 0).all()) return;
+  const double inv_c2 = TukeyInvC2(scale);
+  const std::size_t m = nb.size();
+  std::vector<double> lo2(m), hi2(m);
+  for (std::size_t k = 0; k < m; ++k) {
+    const double reach = balls[nb[k].index].reach();
+    lo2[k] = std::pow(std::max(0.0, nb[k].radius - reach), 2);
+    hi2[k] = std::pow(nb[k].radius + reach, 2);
+  }
+  std::vector<Mat74> c(m, Mat74::Zero());
+  for (const ShellVoxel& q : vox) {
+    if (!(q.g > 0.0f)) continue;  // no neighbour's ball here
+    const double dx = q.dx - p(0), dy = q.dy - p(1), dz = q.dz - p(2);
+    const double u = std::sqrt(dx * dx + dy * dy + dz * dz);
+    const BallValue b = table.At(u - p(3));
+    const double r = p(4) + p(5) * (b.f + q.g) - q.f;
+    const double t2 = r * r * inv_c2;
+    if (t2 >= 1.0) continue;
+    const double w = inv_c2 > 0 ? (1 - t2) * (1 - 5 * t2) : 1.0;
+    const double cu = -p(5) * b.du / std::max(u, 1e-9);
+    Vec7 j;
+    j << cu * dx, cu * dy, cu * dz, p(5) * b.dr, 1.0, b.f + q.g, p(5) * b.ds;
+    j *= w;
+    const Vec3 qa = origin + Vec3(q.dx, q.dy, q.dz);
+    for (std::size_t k = 0; k < m; ++k) {
+      const Vec3 e = qa - nb[k].centre;
+      const double e2 = e.squaredNorm();
+      if (e2 <= lo2[k] || e2 >= hi2[k]) continue;
+      const double uk = std::sqrt(e2);
+      const double slope = balls[nb[k].index].Slope(uk - nb[k].radius);
+      if (slope == 0.0) continue;
+      Vec4 dg;  // B dg_k / d(c_k, R_k)
+      dg.head<3>() = -p(5) * slope / std::max(uk, 1e-9) * e;
+      dg(3) = -p(5) * slope;
+      c[k].noalias() += j * dg.transpose();
+    }
+  }
+  for (std::size_t k = 0; k < m; ++k) {
+    const Mat74 sol = ldlt.solve(c[k]);
+    if (!sol.allFinite()) continue;
+    const Eigen::Matrix4d a = -sol.topRows<4>();
+    NeighbourSensitivity ns;
+    ns.index = nb[k].index;
+    ns.cc = static_cast<float>(a.topLeftCorner<3, 3>().squaredNorm());
+    ns.cr = static_cast<float>(a.block<3, 1>(0, 3).squaredNorm());
+    ns.rc = static_cast<float>(a.block<1, 3>(3, 0).squaredNorm());
+    ns.rr = static_cast<float>(a(3, 3) * a(3, 3));
+    if (ns.cc + ns.cr + ns.rc + ns.rr > 0.0f) out->push_back(ns);
+  }
+}
+
 }  // namespace
 
 bool UseVectorKernel(bool enable) {
@@ -789,8 +849,10 @@ template <typename T>
 bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
               double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out,
-              double reach, int max_shells, double* pore_out, double* solid_out) {
+              double reach, int max_shells, double* pore_out, double* solid_out,
+              std::vector<NeighbourSensitivity>* sensitivity) {
   if (holes_out) holes_out->clear();
+  if (sensitivity) sensitivity->clear();
   constexpr std::size_t kSubset = 2500;
   constexpr int kSubsetIterations = 12, kFullIterations = 4, kMaskedIterations = 3;
   Vec7 p;
@@ -982,7 +1044,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   for (const MarkerHole& h : holes)
     if (h.a >= MaxHoleHalfWidth(p(3)) || h.depth >= MaxHoleDepth(p(3)))
       return VoxelFit(v, smp, nb, balls, sigma, model, expected_holes, false, centre, radius, centre_sigma, radius_sigma,
-                      holes_out, reach, max_shells, pore_out, solid_out);
+                      holes_out, reach, max_shells, pore_out, solid_out, sensitivity);
   const double n_in = holes.empty() ? ne.n : je.n;
   const int k_all = 7 + 4 * static_cast<int>(holes.size());
   // Accepted moves: 1 voxel from a profile fit, 2 with modelled neighbours (starts from too few profiles).
@@ -1006,6 +1068,11 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
     for (Eigen::Index k = 7; k < a.rows(); ++k) a(k, k) += 1e-3 * std::abs(a(k, k)) + floor;
     cov = (s2 * a.ldlt().solve(Eigen::MatrixXd::Identity(k_all, k_all))).topLeftCorner<4, 4>();
   }
+  if (sensitivity) {
+    sensitivity->clear();
+    if (model && holes.empty() && !nb.empty())
+      NeighbourSensitivities(vox, p, table, scale, ne.jtj, origin, nb, balls, sensitivity);
+  }
   *centre = origin + p.head<3>();
   *radius = p(3);
   *centre_sigma = std::sqrt(std::max(0.0, (cov(0, 0) + cov(1, 1) + cov(2, 2)) / 3.0));
@@ -1027,14 +1094,17 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
 template bool VoxelFit(const Volume<std::uint8_t>& v, const Sampler<std::uint8_t>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
               double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out,
-              double reach, int max_shells, double* pore_out, double* solid_out);
+              double reach, int max_shells, double* pore_out, double* solid_out,
+              std::vector<NeighbourSensitivity>* sensitivity);
 template bool VoxelFit(const Volume<std::uint16_t>& v, const Sampler<std::uint16_t>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
               double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out,
-              double reach, int max_shells, double* pore_out, double* solid_out);
+              double reach, int max_shells, double* pore_out, double* solid_out,
+              std::vector<NeighbourSensitivity>* sensitivity);
 template bool VoxelFit(const Volume<float>& v, const Sampler<float>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
               double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out,
-              double reach, int max_shells, double* pore_out, double* solid_out);
+              double reach, int max_shells, double* pore_out, double* solid_out,
+              std::vector<NeighbourSensitivity>* sensitivity);
 
 }  // namespace tomosinter::refine_detail

@@ -10,6 +10,7 @@
 
 #include "core/types.h"
 #include "core/volume.h"
+#include "segmentation/refine.h"
 #include "segmentation/robust_stats.h"
 #include "segmentation/sampler.h"
 
@@ -30,6 +31,7 @@ class NeighbourBall {
   NeighbourBall() = default;
   NeighbourBall(double r, double s);  // tabulated over |t| <= 4 s + 0.5
   double reach() const { return reach_; }  // |t| beyond which the value is 1 (inside) or 0
+  double Slope(double t) const { return (At(t + kStep) - At(t - kStep)) * (0.5 / kStep); }  // d/dt
   double At(double t) const {
     const double x = (t - t0_) * (1.0 / kStep);
     if (x <= 0) return 1.0;
@@ -79,11 +81,15 @@ struct FoundHole {
 // start (R: the start's radius), collecting a new shell up to max_shells times as it goes.
 // pore_out, solid_out (may be null): the fitted local levels A and A + B as solid fractions of the
 // sampler's levels (the model is A + B (ball + neighbours - holes)).
+// sensitivity (may be null; filled only with modelled neighbours and no modelled holes): how the
+// fit moves with each modelled neighbour's sphere (NeighbourSensitivity, refine.h), d(c, R)/d(c_k,
+// R_k) = -H^-1 C_k, H this fit's curvature, C_k = sum psi' J (d residual / d(c_k, R_k))^T.
 template <typename T>
 bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes,
               Vec3* centre, double* radius, double* centre_sigma, double* radius_sigma,
               std::vector<FoundHole>* holes_out = nullptr, double reach = 0.5, int max_shells = 3,
-              double* pore_out = nullptr, double* solid_out = nullptr);
+              double* pore_out = nullptr, double* solid_out = nullptr,
+              std::vector<NeighbourSensitivity>* sensitivity = nullptr);
 
 }  // namespace tomosinter::refine_detail

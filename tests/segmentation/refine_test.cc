@@ -1,5 +1,7 @@
 #include "segmentation/refine.h"
 
+#include <cmath>
+#include <cstdio>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -118,6 +120,83 @@ TEST(SegmentationRefine, VoxelFitErrorMatchesCovariance) {
   EXPECT_GT(z, 0.5);
   EXPECT_LT(z, 2.0);
   EXPECT_LT(e_voxel, e_profile);
+}
+
+// PropagateNeighbourErrors on a pair with given sensitivities: two sweeps of var_c = s_c^2 + (cc
+// s_c,k^2 + cr s_r,k^2) / 3 and var_R = s_r^2 + rc s_c,k^2 + rr s_r,k^2, the neighbour's marginal
+// variances from the first sweep in the second; an invalid neighbour and a sphere without
+// sensitivities add nothing.
+TEST(SegmentationRefine, NeighbourErrorsPropagateInTwoSweeps) {
+  std::vector<RefinedSphere> s(3);
+  for (auto& r : s) r.valid = true, r.centre_sigma_vox = 0.02, r.radius_sigma_vox = 0.01;
+  s[0].sensitivity = {{1, 0.3f, 0.6f, 0.2f, 0.1f}, {2, 1.0f, 1.0f, 1.0f, 1.0f}};
+  s[1].sensitivity = {{0, 0.15f, 0.0f, 0.0f, 0.4f}};
+  s[2].valid = false;
+  PropagateNeighbourErrors(&s);
+  const double c2 = 0.02 * 0.02, r2 = 0.01 * 0.01;
+  // First sweep.
+  const double vc0 = c2 + (0.3 * c2 + 0.6 * r2) / 3.0, vr0 = r2 + 0.2 * c2 + 0.1 * r2;
+  const double vc1 = c2 + 0.15 * c2 / 3.0, vr1 = r2 + 0.4 * r2;
+  // Second sweep from those.
+  EXPECT_NEAR(s[0].centre_sigma_marginal_vox, std::sqrt(c2 + (0.3 * vc1 + 0.6 * vr1) / 3.0), 1e-9);
+  EXPECT_NEAR(s[0].radius_sigma_marginal_vox, std::sqrt(r2 + 0.2 * vc1 + 0.1 * vr1), 1e-9);
+  EXPECT_NEAR(s[1].centre_sigma_marginal_vox, std::sqrt(c2 + 0.15 * vc0 / 3.0), 1e-9);
+  EXPECT_NEAR(s[1].radius_sigma_marginal_vox, std::sqrt(r2 + 0.4 * vr0), 1e-9);
+  EXPECT_DOUBLE_EQ(s[2].centre_sigma_marginal_vox, 0.02);  // no sensitivities: its own sigma
+}
+
+// In a packing each fit holds its neighbours' spheres fixed, so its own sigma leaves out their
+// errors (an independent PSF 1.5, SNR 10 packing: the fits spread 1.27x their sigma over four noise
+// realisations). The reported (marginal) sigma propagates them (PropagateNeighbourErrors): here a
+// 3 x 3 x 3 cluster of touching spheres R ~ 8 (lenses of a ~ 1.6), blur 1.5, SNR 10, six noise
+// seeds; the spread per axis about each sphere's mean fit, against the RMS sigma.
+TEST(SegmentationRefine, PackingSigmaIncludesTheNeighboursErrors) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-0.5, 0.5);
+  std::vector<TestSphere> truth;
+  const double spacing = 15.7;
+  for (int k = 0; k < 3; ++k)
+    for (int j = 0; j < 3; ++j)
+      for (int i = 0; i < 3; ++i)
+        truth.push_back({Vec3(16.3 + spacing * i + 0.2 * u(rng), 16.1 + spacing * j + 0.2 * u(rng),
+                              16.2 + spacing * k + 0.2 * u(rng)),
+                         8.0 + 0.2 * u(rng)});
+  const std::size_t n = truth.size();
+  constexpr int kSeeds = 12;
+  std::vector<std::vector<Vec3>> fits(n);
+  double s2_cond = 0.0, s2_marg = 0.0;
+  int count = 0;
+  for (int seed = 1; seed <= kSeeds; ++seed) {
+    const VolumeF32 v = RenderSpheres({64, 64, 64}, truth, 1.5, 10.0, 100, 200, 300 + seed);
+    GreyLevels g{100, 200, 150, 0, 0, "manual"};
+    std::vector<Candidate> cand;
+    for (const auto& t : truth) cand.push_back({t.centre_vox.array().round().matrix(), t.radius_vox - 0.7});
+    const auto fit = RefineSpheres(v, cand, g, RefineOptions{}, nullptr, nullptr);
+    ASSERT_EQ(fit.size(), n);
+    for (std::size_t i = 0; i < n; ++i) {
+      ASSERT_TRUE(fit[i].valid) << i;
+      ASSERT_GT(fit[i].centre_sigma_vox, 0.0);
+      EXPECT_GE(fit[i].centre_sigma_marginal_vox, fit[i].centre_sigma_vox) << i;
+      EXPECT_GE(fit[i].radius_sigma_marginal_vox, fit[i].radius_sigma_vox) << i;
+      fits[i].push_back(fit[i].centre_vox);
+      s2_cond += std::pow(fit[i].centre_sigma_vox, 2);
+      s2_marg += std::pow(fit[i].centre_sigma_marginal_vox, 2);
+      ++count;
+    }
+  }
+  double spread2 = 0.0;
+  for (const auto& f : fits) {
+    Vec3 mean = Vec3::Zero();
+    for (const Vec3& c : f) mean += c / kSeeds;
+    for (const Vec3& c : f) spread2 += (c - mean).squaredNorm() / (3.0 * (kSeeds - 1));
+  }
+  const double spread = std::sqrt(spread2 / n);
+  const double ratio_cond = spread / std::sqrt(s2_cond / count), ratio_marg = spread / std::sqrt(s2_marg / count);
+  std::printf("spread %.4f voxel per axis; / conditional sigma %.3f, / marginal sigma %.3f\n", spread, ratio_cond,
+              ratio_marg);
+  EXPECT_LT(std::abs(ratio_marg - 1.0), std::abs(ratio_cond - 1.0));
+  EXPECT_GT(ratio_marg, 0.8);
+  EXPECT_LT(ratio_marg, 1.2);
 }
 
 // The voxel fit's two kernels for its normal equations (AVX2 + FMA, chosen at run time, and the
