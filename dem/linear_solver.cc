@@ -150,6 +150,7 @@ struct ViscousFactorCache::Factor {
   cholmod_common common{};
   cholmod_factor* l = nullptr;
   cholmod_dense *x = nullptr, *y = nullptr, *e = nullptr;  // cholmod_solve2 workspace
+  std::vector<int> perm6;  // the ordering of the analysis
   Factor() {
     cholmod_start(&common);
     common.supernodal = CHOLMOD_SUPERNODAL;
@@ -219,9 +220,10 @@ struct ViscousFactorCache::Factor {
     cholmod_free_factor(&symbolic, &common);
     return perm6;
   }
-  void Analyse(const SparseMatrix& a, FactorOrdering ordering) {
+  // With `given` (a kept ordering of the 6 N unknowns), only the symbolic factorisation is done.
+  void Analyse(const SparseMatrix& a, FactorOrdering ordering, const std::vector<int>* given = nullptr) {
     FreeFactor();
-    std::vector<int> perm6 = BlockOrdering(a.rows() / 6, ordering);
+    perm6 = given != nullptr ? *given : BlockOrdering(a.rows() / 6, ordering);
     cholmod_sparse v = View(a);
     common.nmethods = 1;
     common.method[0].ordering = CHOLMOD_GIVEN;
@@ -255,7 +257,8 @@ struct ViscousFactorCache::Factor {
   }
 #else
   Eigen::SimplicialLDLT<SparseMatrix> ldlt;
-  void Analyse(const SparseMatrix& a, FactorOrdering) {
+  std::vector<int> perm6;  // (Eigen orders by itself: no ordering to keep)
+  void Analyse(const SparseMatrix& a, FactorOrdering, const std::vector<int>* = nullptr) {
     ldlt.analyzePattern(a);
     flops = 0.0;
     nnz = 0.0;
@@ -309,7 +312,32 @@ double Refactorise(const Network& net, const std::vector<double>& reg_m, const s
     cache->factor->graph = std::move(graph);
     cache->factor->fixed = fixed;
     cache->factor->n = a.rows();
-    cache->factor->Analyse(a, cache->ordering);
+    ViscousFactorCache::KeptOrdering& kept = cache->kept;
+    bool reuse = false;
+#ifdef TOMOSINTER_HAVE_CHOLMOD
+    if (kept.perm6.size() == static_cast<std::size_t>(a.rows()) && kept.fixed == fixed) {
+      std::size_t differ = 0;  // edges in one graph and not the other (both sorted)
+      auto p = kept.graph.begin(), q = cache->factor->graph.begin();
+      while (p != kept.graph.end() || q != cache->factor->graph.end()) {
+        if (q == cache->factor->graph.end() || (p != kept.graph.end() && *p < *q)) ++differ, ++p;
+        else if (p == kept.graph.end() || *q < *p) ++differ, ++q;
+        else ++p, ++q;
+      }
+      reuse = static_cast<double>(differ) <= kOrderingReuseEdgeShare * static_cast<double>(kept.graph.size());
+    }
+#endif
+    if (reuse) {
+      cache->factor->Analyse(a, cache->ordering, &kept.perm6);
+      reuse = cache->factor->nnz <= kOrderingReuseFill * kept.nnz;  // the fill drifted: order anew
+    }
+    if (!reuse) {
+      cache->factor->Analyse(a, cache->ordering);
+      ++st.orderings;
+      kept.graph = cache->factor->graph;
+      kept.fixed = fixed;
+      kept.perm6 = cache->factor->perm6;
+      kept.nnz = cache->factor->nnz;
+    }
     ++st.analyses;
   }
   {

@@ -48,6 +48,7 @@ enum class FactorOrdering { kAuto, kAmd, kMetis, kNesdis };
 // seconds, for reporting only: no decision depends on them.
 struct LinearSolverStats {
   std::int64_t solves = 0, iterations = 0, factorisations = 0, analyses = 0;
+  std::int64_t orderings = 0;   // analyses that computed a fill-reducing ordering (the rest reused one)
   double assemble_s = 0.0;      // sparse (R + K) assembly for the factorisations
   double analyse_s = 0.0;       // ordering + symbolic analysis
   double factorise_s = 0.0;     // numeric factorisations
@@ -69,8 +70,22 @@ struct ViscousFactorCache {
   double cycle_flops = 0.0;        // F + CG flops of the solves since the latest factorisation
   std::int64_t cycle_solves = 0;   // solves since the latest factorisation
   double last_solve_flops = 0.0;   // CG flops of the latest solve
+  // The fill-reducing ordering kept across analyses (CHOLMOD): computing it (AMD/METIS/NESDIS on the
+  // particle graph) is most of an analysis, and a step's contact changes move few edges. It is
+  // reused while the graph differs from the one it was computed for in at most
+  // kOrderingReuseEdgeShare of that graph's edges, the fixed set is the same, and the factor it gives
+  // holds at most kOrderingReuseFill x the entries of its first one; else a new one is computed.
+  struct KeptOrdering {
+    std::vector<std::pair<std::int64_t, std::int64_t>> graph;
+    std::vector<char> fixed;
+    std::vector<int> perm6;  // the permutation of the 6 N unknowns
+    double nnz = 0.0;        // nnz(L) when it was computed
+  };
+  KeptOrdering kept;
   LinearSolverStats stats;
 };
+inline constexpr double kOrderingReuseEdgeShare = 0.02;
+inline constexpr double kOrderingReuseFill = 1.1;
 
 // r of the cost model: the speed of a factorisation's flops over a triangular solve's. The solves
 // stream L once per flop pair and run at memory speed; the factorisation's flops are dense updates

@@ -137,22 +137,23 @@ FactorOrdering OrderingFrom(const std::string& name) {
   return FactorOrdering::kAuto;
 }
 
-// The linear solver's figures as table cells: factorisations (analyses), nnz(L), GFlop of one
+// The linear solver's figures as table cells: factorisations (analyses / of them with a new ordering), nnz(L), GFlop of one
 // factorisation, seconds per analysis and per factorisation, ms per triangular-solve pair and per
 // product, assembly seconds in all.
 std::string SolverCells(const LinearSolverStats& st) {
   if (st.solves == 0) return "- | - | - | - | - | - | - |";
   char buf[256];
   const double it = std::max<double>(1.0, static_cast<double>(st.iterations + st.factorisations));
-  std::snprintf(buf, sizeof(buf), "%lld (%lld) | %.3g | %.3g | %.2f | %.2f | %.2f | %.2f | %.1f |",
-                static_cast<long long>(st.factorisations), static_cast<long long>(st.analyses), st.factor_nnz,
+  std::snprintf(buf, sizeof(buf), "%lld (%lld / %lld) | %.3g | %.3g | %.2f | %.2f | %.2f | %.2f | %.1f |",
+                static_cast<long long>(st.factorisations), static_cast<long long>(st.analyses),
+                static_cast<long long>(st.orderings), st.factor_nnz,
                 1e-9 * st.factor_flops, st.analyses > 0 ? st.analyse_s / st.analyses : 0.0,
                 st.factorisations > 0 ? st.factorise_s / st.factorisations : 0.0, 1e3 * st.precondition_s / it,
                 1e3 * st.apply_s / it, st.assemble_s);
   return buf;
 }
 constexpr const char* kSolverHeader =
-    " factorisations (analyses) | nnz(L) | GFlop/factor | analyse (s) | factor (s) | tri-solve (ms) | product (ms) | "
+    " factorisations (analyses / orderings) | nnz(L) | GFlop/factor | analyse (s) | factor (s) | tri-solve (ms) | product (ms) | "
     "assembly (s) |";
 
 // Solver options every mode takes from the command line (--cg-tol, --reg).

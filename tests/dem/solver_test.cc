@@ -158,6 +158,43 @@ TEST(DemSolver, RefactorisesByCostModelOrNewFixedSet) {
   EXPECT_LT(sys.Residual(x), 10 * kCgTolerance);
 }
 
+// A new analysis after the contact graph changed keeps the fill-reducing ordering while the graph
+// differs from the one it was computed for in <= kOrderingReuseEdgeShare of its edges (a step's
+// contact changes), and orders anew beyond; the solution is the direct one either way.
+TEST(DemSolver, OrderingIsKeptAcrossSmallGraphChanges) {
+  System sys(0.02, 7);
+  ViscousFactorCache cache;
+  Eigen::MatrixXd x = Eigen::MatrixXd::Zero(sys.rhs.rows(), 1);
+  sys.Solve(&cache, &x);
+  ASSERT_EQ(cache.stats.analyses, 1);
+  ASSERT_EQ(cache.stats.orderings, 1);
+  const double edges = static_cast<double>(cache.kept.graph.size());
+  // Move particles out of the block one by one (their contacts break) and re-seed the network.
+  auto move_out = [&](int count, int first) {
+    for (int k = 0; k < count; ++k) sys.s.position_m[first + k] += Vec3(0.0, 0.0, 1e-3);
+    std::erase_if(sys.s.contacts, [&](const DemContact& c) {
+      return (c.i >= first && c.i < first + count) || (c.j >= first && c.j < first + count);
+    });
+    sys.net = std::make_unique<Network>(sys.mats, sys.opt);
+    sys.net->SeedContacts(&sys.s);
+    sys.Regularise(1e-6);
+    x.setZero();
+    // As after a solve that cost as much as the cycle's average: the next solve refactorises.
+    cache.last_solve_flops = cache.cycle_flops / static_cast<double>(std::max<std::int64_t>(1, cache.cycle_solves));
+  };
+  move_out(1, 100);  // a particle of the block's interior: ~6 of ~700 edges
+  sys.Solve(&cache, &x);
+  EXPECT_EQ(cache.stats.analyses, 2);
+  EXPECT_EQ(cache.stats.orderings, 1);  // kept
+  EXPECT_LT((x.col(0) - sys.Direct()).norm() / sys.Direct().norm(), 1e6 * kCgTolerance);
+  EXPECT_LT(sys.Residual(x), 10 * kCgTolerance);
+  move_out(static_cast<int>(std::ceil(kOrderingReuseEdgeShare * edges)), 150);  // > 2 % of the edges
+  sys.Solve(&cache, &x);
+  EXPECT_EQ(cache.stats.analyses, 3);
+  EXPECT_EQ(cache.stats.orderings, 2);  // ordered anew
+  EXPECT_LT((x.col(0) - sys.Direct()).norm() / sys.Direct().norm(), 1e6 * kCgTolerance);
+}
+
 // The cost model's factorisation speed-up: the two measured scenes it was fitted to (flops per stored
 // entry 1,015 and 146: 6.4x and 2.4x), monotone in between, clamped to [1, 8], and 1 where the
 // analysis gave no figures.
