@@ -168,6 +168,8 @@ int AutoDirections(const RefineOptions& o, double radius) {
 
 using refine_detail::Neighbour;
 using refine_detail::NeighbourBall;
+using refine_detail::VoxelFitResult;
+using refine_detail::VoxelFitSettings;
 using refine_detail::FoundHole;
 using refine_detail::VoxelFit;
 using refine_detail::CrossesFaces;
@@ -515,6 +517,11 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
     const double band = 3.0 * std::max(0.3, data_sigma) + 1.0;
     const bool model = o.model_neighbours;
     const int holes = model ? o.markers_per_particle : 0;  // the hole prior needs the modelled fit's masks
+    VoxelFitSettings fit_settings;
+    fit_settings.sigma = data_sigma;
+    fit_settings.model = model;
+    fit_settings.expected_holes = holes;
+    fit_settings.model_holes = o.model_markers;
     // Starts from solid no sphere explains (UnexplainedSolidStarts), fitted with the rest; kept only
     // where the voxel fit converges, and where at least half the component lies inside the sphere
     // (not a fit that wandered onto a neighbour's surroundings). Before 2026-12-23 such a sphere (R 8
@@ -556,14 +563,15 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
       std::vector<char> drop(n, 0);
 #pragma omp parallel for schedule(dynamic, 1)
       for (std::size_t i = n_candidates; i < n; ++i) {
-        Vec3 c = st[i].centre;
-        double rad = st[i].radius, cs = 0.0, rsg = 0.0;
-        drop[i] = !VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg);
+        VoxelFitSettings quiet = fit_settings;
+        quiet.report_holes = false;
+        VoxelFitResult f;
+        drop[i] = !VoxelFit(v, smp, nbs[i], balls, quiet, st[i].centre, st[i].radius, &f);
         for (const Neighbour& q : nbs[i])
-          drop[i] = drop[i] || (q.index < n_candidates && (q.centre - c).norm() < std::max(q.radius, rad));
+          drop[i] = drop[i] || (q.index < n_candidates && (q.centre - f.centre).norm() < std::max(q.radius, f.radius));
         if (!drop[i]) {
-          st[i].centre = c;
-          st[i].r_peak = st[i].radius = rad;
+          st[i].centre = f.centre;
+          st[i].r_peak = st[i].radius = f.radius;
         }
       }
       for (std::size_t i = n_candidates; i < n; ++i)
@@ -600,18 +608,16 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
     for (std::size_t i = 0; i < n; ++i)
       if (out[i].valid && !st[i].weak) profile_radii.push_back(st[i].radius);
     const double face_small = profile_radii.empty() ? 0.0 : 0.7 * Median(profile_radii);
-    const auto store = [&](RefinedSphere* r, const Vec3& c, double rad, double cs, double rsg,
-                           const std::vector<FoundHole>& found, double pore_f, double solid_f,
-                           std::vector<NeighbourSensitivity>* sens) {
-      r->sensitivity = std::move(*sens);
-      r->centre_vox = c;
-      r->radius_vox = rad;
-      r->centre_sigma_vox = cs;
-      r->radius_sigma_vox = rsg;
+    const auto store = [&](RefinedSphere* r, VoxelFitResult* f) {
+      r->sensitivity = std::move(f->sensitivity);
+      r->centre_vox = f->centre;
+      r->radius_vox = f->radius;
+      r->centre_sigma_vox = f->centre_sigma;
+      r->radius_sigma_vox = f->radius_sigma;
       r->holes.clear();
-      for (const FoundHole& h : found) r->holes.push_back({h.dir, h.a, h.depth, h.z});
-      r->pore_grey = levels.pore + pore_f * (levels.solid - levels.pore);
-      r->solid_grey = levels.pore + solid_f * (levels.solid - levels.pore);
+      for (const FoundHole& h : f->holes) r->holes.push_back({h.dir, h.a, h.depth, h.z});
+      r->pore_grey = levels.pore + f->pore * (levels.solid - levels.pore);
+      r->solid_grey = levels.pore + f->solid * (levels.solid - levels.pore);
     };
     const auto interior = [&](const RefinedSphere& r) { return !CrossesFaces(v, r.centre_vox, r.radius_vox); };
     // Median over the interior voxel fits of centre sigma x R (about constant for one scan's noise
@@ -627,19 +633,12 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
       for (std::size_t i = 0; i < n; ++i) {
         if (!out[i].valid || !redo[i]) continue;
         RefinedSphere& r = out[i];
-        Vec3 c = r.centre_vox;
-        double rad = r.radius_vox, cs = 0.0, rsg = 0.0, pore_f = 0.0, solid_f = 1.0;
-        std::vector<FoundHole> found;
-        std::vector<NeighbourSensitivity> sens;
-        bool fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg,
-                               &found, 0.5, 3, &pore_f, &solid_f, &sens);
+        VoxelFitResult f;
+        bool fitted = VoxelFit(v, smp, nbs[i], balls, fit_settings, r.centre_vox, r.radius_vox, &f);
         if (!fitted && model && round == 0) {
           // The profile fit, from few or one-sided profiles, can be further off than the voxel fit
           // follows (SNR 5, 6-10 necks): a second start from the distance maximum.
-          c = cand[i].centre_vox;
-          rad = cand[i].radius_vox;
-          fitted = VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg, &found,
-                            0.5, 3, &pore_f, &solid_f, &sens);
+          fitted = VoxelFit(v, smp, nbs[i], balls, fit_settings, cand[i].centre_vox, cand[i].radius_vox, &f);
         }
         if (!fitted && model && round == 0) {
           // A sphere cut by the faces, its centre perhaps outside: starts beyond the face
@@ -671,29 +670,27 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
             std::vector<Neighbour> nb;
             for (const Neighbour& q : nbs[i])
               if ((q.centre - start).norm() >= start_r) nb.push_back(q);
-            Vec3 c2 = start;
-            double r2 = start_r, cs2 = 0.0, rsg2 = 0.0, pore2 = 0.0, solid2 = 1.0;
-            std::vector<FoundHole> found2;
-            std::vector<NeighbourSensitivity> sens2;
-            if (!VoxelFit(v, smp, nb, balls, data_sigma, model, holes, o.model_markers, &c2, &r2, &cs2, &rsg2, &found2,
-                          kFaceReach, kFaceShells, &pore2, &solid2, &sens2))
-              continue;
-            if ((c2 - cand[i].centre_vox).norm() >= r2 ||
-                (InsideShare(c2, r2, extent) < kFaceMinShare && r2 < face_small) || !(cs2 < best))
+            VoxelFitSettings far = fit_settings;
+            far.reach = kFaceReach;
+            far.max_shells = kFaceShells;
+            VoxelFitResult f2;
+            if (!VoxelFit(v, smp, nb, balls, far, start, start_r, &f2)) continue;
+            if ((f2.centre - cand[i].centre_vox).norm() >= f2.radius ||
+                (InsideShare(f2.centre, f2.radius, extent) < kFaceMinShare && f2.radius < face_small) ||
+                !(f2.centre_sigma < best))
               continue;
             if (k >= n_face_starts) {  // from the visible solid: the fit must hold half of it (not a fragment)
               std::size_t held = 0;
-              for (const Vec3& q : component) held += (q - c2).norm() < r2;
+              for (const Vec3& q : component) held += (q - f2.centre).norm() < f2.radius;
               if (2 * held < component.size()) continue;
             }
-            best = cs2;
-            c = c2, rad = r2, cs = cs2, rsg = rsg2, found = std::move(found2), pore_f = pore2, solid_f = solid2;
-            sens = std::move(sens2);
+            best = f2.centre_sigma;
+            f = std::move(f2);
             fitted = true;
           }
         }
         if (fitted) {
-          store(&r, c, rad, cs, rsg, found, pore_f, solid_f, &sens);
+          store(&r, &f);
           ok[i] = 1;
         }
       }
@@ -745,16 +742,12 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
         double best = std::numeric_limits<double>::infinity();
         const Vec3 was = r.centre_vox;
         for (const auto& [c0, r0] : starts) {
-          Vec3 c = c0;
-          double rad = r0, cs = 0.0, rsg = 0.0, pore_f = 0.0, solid_f = 1.0;
-          std::vector<FoundHole> found;
-          std::vector<NeighbourSensitivity> sens;
-          if (!VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg, &found, 0.5,
-                        3, &pore_f, &solid_f, &sens) ||
-              !(cs * rad <= q_max) || !(cs < best) || (c - was).norm() <= kOutlierMove)
+          VoxelFitResult f;
+          if (!VoxelFit(v, smp, nbs[i], balls, fit_settings, c0, r0, &f) || !(f.centre_sigma * f.radius <= q_max) ||
+              !(f.centre_sigma < best) || (f.centre - was).norm() <= kOutlierMove)
             continue;
-          best = cs;
-          store(&r, c, rad, cs, rsg, found, pore_f, solid_f, &sens);
+          best = f.centre_sigma;
+          store(&r, &f);
           repaired[i] = 1;
         }
       }
@@ -777,13 +770,8 @@ std::vector<RefinedSphere> RefineSpheres(const Volume<T>& v, const std::vector<C
       for (std::size_t i = 0; i < n; ++i) {
         if (!refit[i]) continue;
         RefinedSphere& r = out[i];
-        Vec3 c = r.centre_vox;
-        double rad = r.radius_vox, cs = 0.0, rsg = 0.0, pore_f = 0.0, solid_f = 1.0;
-        std::vector<FoundHole> found;
-        std::vector<NeighbourSensitivity> sens;
-        if (VoxelFit(v, smp, nbs[i], balls, data_sigma, model, holes, o.model_markers, &c, &rad, &cs, &rsg, &found, 0.5, 3,
-                     &pore_f, &solid_f, &sens))
-          store(&r, c, rad, cs, rsg, found, pore_f, solid_f, &sens);
+        VoxelFitResult f;
+        if (VoxelFit(v, smp, nbs[i], balls, fit_settings, r.centre_vox, r.radius_vox, &f)) store(&r, &f);
       }
     }
     for (std::size_t i = 0; i < n; ++i) {

@@ -502,8 +502,10 @@ NeighbourBall::NeighbourBall(double r, double s) : reach_(4.0 * s + 0.5), t0_(-r
 // ~kSubset voxels (7 parameters; the start is within a few 0.1 voxel); then, on the whole shell, one
 // Newton step of the Tukey M-estimator at a fixed scale and chord steps until the centre/radius
 // update (or the next one predicted) is below 1e-4 voxel: typically 1.5 passes over the shell.
+namespace {
+
 template <typename T>
-bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
+bool FitShell(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
               const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
               double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out,
               double reach, int max_shells, double* pore_out, double* solid_out,
@@ -700,7 +702,7 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   }
   for (const MarkerHole& h : holes)
     if (h.a >= MaxHoleHalfWidth(p(3)) || h.depth >= MaxHoleDepth(p(3)))
-      return VoxelFit(v, smp, nb, balls, sigma, model, expected_holes, false, centre, radius, centre_sigma, radius_sigma,
+      return FitShell(v, smp, nb, balls, sigma, model, expected_holes, false, centre, radius, centre_sigma, radius_sigma,
                       holes_out, reach, max_shells, pore_out, solid_out, sensitivity);
   const double n_in = holes.empty() ? ne.n : je.n;
   const int k_all = 7 + 4 * static_cast<int>(holes.size());
@@ -748,20 +750,25 @@ bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neigh
   return true;
 }
 
-template bool VoxelFit(const Volume<std::uint8_t>& v, const Sampler<std::uint8_t>& smp, const std::vector<Neighbour>& nb,
-              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
-              double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out,
-              double reach, int max_shells, double* pore_out, double* solid_out,
-              std::vector<NeighbourSensitivity>* sensitivity);
-template bool VoxelFit(const Volume<std::uint16_t>& v, const Sampler<std::uint16_t>& smp, const std::vector<Neighbour>& nb,
-              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
-              double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out,
-              double reach, int max_shells, double* pore_out, double* solid_out,
-              std::vector<NeighbourSensitivity>* sensitivity);
-template bool VoxelFit(const Volume<float>& v, const Sampler<float>& smp, const std::vector<Neighbour>& nb,
-              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes, Vec3* centre,
-              double* radius, double* centre_sigma, double* radius_sigma, std::vector<FoundHole>* holes_out,
-              double reach, int max_shells, double* pore_out, double* solid_out,
-              std::vector<NeighbourSensitivity>* sensitivity);
+}  // namespace
+
+template <typename T>
+bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
+              const std::vector<NeighbourBall>& balls, const VoxelFitSettings& settings, const Vec3& centre,
+              double radius, VoxelFitResult* out) {
+  out->centre = centre;
+  out->radius = radius;
+  return FitShell(v, smp, nb, balls, settings.sigma, settings.model, settings.expected_holes, settings.model_holes,
+                  &out->centre, &out->radius, &out->centre_sigma, &out->radius_sigma,
+                  settings.report_holes ? &out->holes : nullptr, settings.reach, settings.max_shells, &out->pore,
+                  &out->solid, &out->sensitivity);
+}
+
+template bool VoxelFit(const Volume<std::uint8_t>&, const Sampler<std::uint8_t>&, const std::vector<Neighbour>&,
+                       const std::vector<NeighbourBall>&, const VoxelFitSettings&, const Vec3&, double, VoxelFitResult*);
+template bool VoxelFit(const Volume<std::uint16_t>&, const Sampler<std::uint16_t>&, const std::vector<Neighbour>&,
+                       const std::vector<NeighbourBall>&, const VoxelFitSettings&, const Vec3&, double, VoxelFitResult*);
+template bool VoxelFit(const Volume<float>&, const Sampler<float>&, const std::vector<Neighbour>&,
+                       const std::vector<NeighbourBall>&, const VoxelFitSettings&, const Vec3&, double, VoxelFitResult*);
 
 }  // namespace tomosinter::refine_detail

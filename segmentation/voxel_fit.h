@@ -84,12 +84,33 @@ struct FoundHole {
 // sensitivity (may be null; filled only with modelled neighbours and no modelled holes): how the
 // fit moves with each modelled neighbour's sphere (NeighbourSensitivity, refine.h), d(c, R)/d(c_k,
 // R_k) = -H^-1 C_k, H this fit's curvature, C_k = sum psi' J (d residual / d(c_k, R_k))^T.
+// The fit's settings: the data's edge blur `sigma`; `model` the neighbours (else they are masked);
+// `expected_holes` marker holes per sphere, modelled with `model_holes` (else masked); whether the
+// holes found are reported; how far the fit may travel (reach, max_shells above).
+struct VoxelFitSettings {
+  double sigma = 1.0;
+  bool model = true;
+  int expected_holes = 0;
+  bool model_holes = false;
+  bool report_holes = true;
+  double reach = 0.5;
+  int max_shells = 3;
+};
+// What a fit that converged gives: centre and radius (voxels), their 1-sigma errors given the
+// neighbours, the holes found (report_holes), the local levels A and A + B (pore, solid) and the
+// sensitivities to the modelled neighbours.
+struct VoxelFitResult {
+  Vec3 centre = Vec3::Zero();
+  double radius = 0.0, centre_sigma = 0.0, radius_sigma = 0.0;
+  std::vector<FoundHole> holes;
+  double pore = 0.0, solid = 1.0;
+  std::vector<NeighbourSensitivity> sensitivity;
+};
+// Fits the sphere started at (centre, radius); false where the fit does not converge near its start
+// (*out is then unspecified).
 template <typename T>
 bool VoxelFit(const Volume<T>& v, const Sampler<T>& smp, const std::vector<Neighbour>& nb,
-              const std::vector<NeighbourBall>& balls, double sigma, bool model, int expected_holes, bool model_holes,
-              Vec3* centre, double* radius, double* centre_sigma, double* radius_sigma,
-              std::vector<FoundHole>* holes_out = nullptr, double reach = 0.5, int max_shells = 3,
-              double* pore_out = nullptr, double* solid_out = nullptr,
-              std::vector<NeighbourSensitivity>* sensitivity = nullptr);
+              const std::vector<NeighbourBall>& balls, const VoxelFitSettings& settings, const Vec3& centre,
+              double radius, VoxelFitResult* out);
 
 }  // namespace tomosinter::refine_detail
