@@ -148,8 +148,6 @@ Coordination ComputeCoordination(const ParticleSet& p, const ContactSet& c, doub
     if (ambiguous) {
       const double pk = weighted ? c.probability[k] : 0.0;
       w = std::isfinite(pk) ? std::clamp(pk, 0.0, 1.0) : 0.0;
-      ++out.num_ambiguous;
-      out.ambiguous_weight += w;
     }
     for (const auto id : {c.i[k], c.j[k]}) {
       const auto a = p.IndexOf(id);

@@ -56,8 +56,6 @@ struct Coordination {
   double all_confirmed = 0.0;
   double interior_confirmed = 0.0;
   std::int64_t num_interior = 0;
-  std::int64_t num_ambiguous = 0;  // ambiguous contacts
-  double ambiguous_weight = 0.0;   // the sum of their weights (the number of them expected in contact)
 };
 Coordination ComputeCoordination(const ParticleSet& p, const ContactSet& c, double border_m);
 

@@ -709,14 +709,14 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
                               kTableStep, kBin, &all.axial_var);
     inside = pc.measured;
     LinkModelComparison cmp;
+    // The spheres' gap error: centre_sigma is per axis, so each centre adds it once along the link.
+    const double fit2 = a.centre_sigma_vox * a.centre_sigma_vox + b.centre_sigma_vox * b.centre_sigma_vox +
+                        a.radius_sigma_vox * a.radius_sigma_vox + b.radius_sigma_vox * b.radius_sigma_vox;
     if (inside) {
       const int rings = std::clamp(static_cast<int>(std::ceil((a_fixed + 3.0 * s + 1.0) / kRing)),
                                    static_cast<int>(std::ceil(2.5 / kRing)), nrings);
       Bins near;
       const Bins* use = rings < nrings && gather(rings, &near) ? &near : &all;
-      // The spheres' gap error: centre_sigma is per axis, so each centre adds it once along the link.
-      const double fit2 = a.centre_sigma_vox * a.centre_sigma_vox + b.centre_sigma_vox * b.centre_sigma_vox +
-                          a.radius_sigma_vox * a.radius_sigma_vox + b.radius_sigma_vox * b.radius_sigma_vox;
       const double gap_sigma = o.gap_sigma_floor_vox >= 0.0 && fit2 > 0.0
                                    ? std::max(std::sqrt(fit2), o.gap_sigma_floor_vox) : 0.0;
       cmp = CompareNeckAndGap(a.radius_vox, b.radius_vox, d, s, use->disc_max, use->offsets, use->areas,
@@ -784,13 +784,11 @@ std::vector<PairContact> MeasureContacts(const Volume<T>& v, const std::vector<S
     if (!neck) pc.neck_radius_vox = pc.fillet_radius_vox = pc.lens_radius_vox = 0.0;
     if (pc.flags == kContactAmbiguous) {
       // The probability that the spheres overlap, from the fitted overlap and its standard error
-      // (centre_sigma is per axis: each centre adds it once along the link). Not the link evidence:
+      // (fit2 above, floored as for the gap prior). Not the link evidence:
       // its BIC form is a decision statistic, not a calibrated probability (true gaps read 2 ln B =
       // -2.4 to +2.3 at SNR 10, true contacts -1.3 to +5), while the fitted overlap of such pairs is
       // within ~0.05 voxel of the truth (independent phantom, docs/segmentation.md).
-      const double var = a.centre_sigma_vox * a.centre_sigma_vox + b.centre_sigma_vox * b.centre_sigma_vox +
-                         a.radius_sigma_vox * a.radius_sigma_vox + b.radius_sigma_vox * b.radius_sigma_vox;
-      const double sigma_h = std::max(std::isfinite(var) ? std::sqrt(var) : 0.0, o.gap_sigma_floor_vox);
+      const double sigma_h = std::max(std::isfinite(fit2) ? std::sqrt(fit2) : 0.0, o.gap_sigma_floor_vox);
       pc.contact_probability = sigma_h > 0.0 ? 0.5 * std::erfc(-pc.overlap_vox / (std::sqrt(2.0) * sigma_h))
                                              : (pc.overlap_vox > 0.0 ? 1.0 : pc.overlap_vox < 0.0 ? 0.0 : 0.5);
     }

@@ -68,8 +68,8 @@ struct RefinedSphere {
   double residual_vox = 0.0;     // RMS fit residual
   double centre_sigma_vox = 0.0;   // the fit's, given its neighbours (per axis)
   double radius_sigma_vox = 0.0;
-  // With the neighbours' own errors propagated (PropagateNeighbourErrors; 0: not computed, the
-  // sphere's fit did not model its neighbours): what is reported.
+  // With the neighbours' own errors propagated (PropagateNeighbourErrors; the fit's own where it has
+  // no sensitivities, i.e. did not model its neighbours): what is reported.
   double centre_sigma_marginal_vox = 0.0;
   double radius_sigma_marginal_vox = 0.0;
   std::vector<NeighbourSensitivity> sensitivity;  // its last voxel fit's (VoxelFit)

@@ -417,9 +417,8 @@ SegmentationResult SegmentTyped(const Volume<T>& v, const SegmentationOptions& o
     ps.Add(static_cast<ParticleId>(k), v.VoxelToWorld(r.centre_vox), r.radius_vox * vs);
     ps.flags.back() = r.flags;
     // The reported sigmas include the neighbours' errors (PropagateNeighbourErrors).
-    const double cs = r.centre_sigma_marginal_vox > 0.0 ? r.centre_sigma_marginal_vox : r.centre_sigma_vox;
-    const double rsg = r.radius_sigma_marginal_vox > 0.0 ? r.radius_sigma_marginal_vox : r.radius_sigma_vox;
-    ps.quality.push_back({r.residual_vox * vs, cs * vs, rsg * vs, r.num_profiles});
+    ps.quality.push_back({r.residual_vox * vs, r.centre_sigma_marginal_vox * vs, r.radius_sigma_marginal_vox * vs,
+                          r.num_profiles});
     sum.num_poor_fit += (r.flags & kParticlePoorFit) ? 1 : 0;
     sum.num_touching_border += (r.flags & kParticleTouchesBorder) ? 1 : 0;
     // Marker holes found by the fit: the particles of a scan have the identity orientation, so the

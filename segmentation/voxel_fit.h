@@ -74,36 +74,33 @@ struct FoundHole {
   double a = 0.0, depth = 0.0, z = 0.0;
 };
 
-// holes_out (may be null): the sphere's holes, up to expected_holes, strongest first: with masking
-// the matched-filter holes of the last anomaly search below -3.5 (hole_search.h; beside a neck zone
-// too: reported, though a box is not modelled there), with model_holes the fitted boxes.
-// reach, max_shells: with modelled neighbours the fit may end up to max(2, reach R) voxels from its
-// start (R: the start's radius), collecting a new shell up to max_shells times as it goes.
-// pore_out, solid_out (may be null): the fitted local levels A and A + B as solid fractions of the
-// sampler's levels (the model is A + B (ball + neighbours - holes)).
-// sensitivity (may be null; filled only with modelled neighbours and no modelled holes): how the
-// fit moves with each modelled neighbour's sphere (NeighbourSensitivity, refine.h), d(c, R)/d(c_k,
-// R_k) = -H^-1 C_k, H this fit's curvature, C_k = sum psi' J (d residual / d(c_k, R_k))^T.
-// The fit's settings: the data's edge blur `sigma`; `model` the neighbours (else they are masked);
-// `expected_holes` marker holes per sphere, modelled with `model_holes` (else masked); whether the
-// holes found are reported; how far the fit may travel (reach, max_shells above).
+// The fit's settings.
 struct VoxelFitSettings {
-  double sigma = 1.0;
-  bool model = true;
-  int expected_holes = 0;
-  bool model_holes = false;
-  bool report_holes = true;
+  double sigma = 1.0;          // the data's edge blur (voxels)
+  bool model = true;           // model the neighbours' blurred balls (else mask them)
+  int expected_holes = 0;      // marker holes per sphere
+  bool model_holes = false;    // fit them as blurred boxes with the sphere (else mask them)
+  bool report_holes = true;    // return the holes found (VoxelFitResult::holes)
+  // With modelled neighbours the fit may end up to max(2, reach R) voxels from its start (R: the
+  // start's radius), collecting a new shell up to max_shells times as it goes.
   double reach = 0.5;
   int max_shells = 3;
 };
-// What a fit that converged gives: centre and radius (voxels), their 1-sigma errors given the
-// neighbours, the holes found (report_holes), the local levels A and A + B (pore, solid) and the
-// sensitivities to the modelled neighbours.
+// What a fit that converged gives.
 struct VoxelFitResult {
   Vec3 centre = Vec3::Zero();
-  double radius = 0.0, centre_sigma = 0.0, radius_sigma = 0.0;
+  double radius = 0.0;
+  double centre_sigma = 0.0, radius_sigma = 0.0;  // 1-sigma, given the neighbours (per axis for the centre)
+  // The sphere's holes, up to expected_holes, strongest first: with masking the matched-filter holes
+  // of the last anomaly search below -3.5 (hole_search.h; beside a neck zone too: reported, though a
+  // box is not modelled there), with model_holes the fitted boxes.
   std::vector<FoundHole> holes;
+  // The fitted local levels A and A + B as solid fractions of the sampler's levels (the model is
+  // A + B (ball + neighbours - holes)).
   double pore = 0.0, solid = 1.0;
+  // With modelled neighbours and no modelled holes: how the fit moves with each neighbour's sphere
+  // (NeighbourSensitivity, refine.h), d(c, R)/d(c_k, R_k) = -H^-1 C_k, H this fit's curvature,
+  // C_k = sum psi' J (d residual / d(c_k, R_k))^T; else empty.
   std::vector<NeighbourSensitivity> sensitivity;
 };
 // Fits the sphere started at (centre, radius); false where the fit does not converge near its start

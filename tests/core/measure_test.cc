@@ -86,13 +86,10 @@ TEST(CoreMeasure, CoordinationWeighsAmbiguousPairsByTheirProbability) {
   Coordination z = ComputeCoordination(p, c, 0.0);
   EXPECT_DOUBLE_EQ(z.all, 2.0 / 6.0);  // no probabilities: the ambiguous pairs weigh 0
   EXPECT_DOUBLE_EQ(z.all_confirmed, 2.0 / 6.0);
-  EXPECT_EQ(z.num_ambiguous, 2);
-  EXPECT_DOUBLE_EQ(z.ambiguous_weight, 0.0);
   c.probability = {1.0, 0.75, std::nan(""), 1.0};
   z = ComputeCoordination(p, c, 0.0);
   EXPECT_DOUBLE_EQ(z.all, (2.0 + 2.0 * 0.75) / 6.0);
   EXPECT_DOUBLE_EQ(z.all_confirmed, 2.0 / 6.0);
-  EXPECT_DOUBLE_EQ(z.ambiguous_weight, 0.75);
   c.probability[2] = 0.25;
   z = ComputeCoordination(p, c, 1.0);  // interior: particles 1 and 2 (1 m inside the centres' box)
   EXPECT_EQ(z.num_interior, 2);
